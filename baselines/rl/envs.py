@@ -186,6 +186,31 @@ def _accepts(fn: Callable[..., Any], name: str) -> bool:
     return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
 
 
+def make_parallel_env(env_id: str, seed_set: str = TRAIN_SEED_SET, env_kwargs: Mapping[str, Any] | None = None):
+    """One PettingZoo parallel env for shared-parameter training: ``parallel_env(seed_set=...,
+    observation_format="flat", **env_kwargs)``; ConfigError unless every agent observes a Box.
+
+    Used by the SB3 path (SuperSuit, :func:`make_parallel_vec_env`) and by RLlib
+    (``baselines.rl.train_rllib``), so both train on the same observations.
+    """
+    if seed_set == "test":
+        raise ConfigError("the test suite is kept for the leaderboard; train and validate on 'train'/'validation'")
+    factory = parallel_env_factory(env_id)
+    kwargs = dict(env_kwargs or {})
+    if _accepts(factory, "seed_set"):
+        kwargs["seed_set"] = seed_set
+    if _accepts(factory, "observation_format"):
+        kwargs.setdefault("observation_format", "flat")
+    try:
+        par_env = factory(**kwargs)
+    except TypeError as exc:
+        raise ConfigError(f"--env {env_id}: parallel_env(**{sorted(kwargs)}) failed: {exc}") from exc
+    space = par_env.observation_space(par_env.possible_agents[0])
+    if not isinstance(space, gym.spaces.Box):
+        raise ConfigError(f"--env {env_id}: shared-parameter training needs a Box observation per agent, got {space}")
+    return par_env
+
+
 def make_parallel_vec_env(
     env_id: str,
     n_copies: int,
@@ -203,21 +228,7 @@ def make_parallel_vec_env(
     import supersuit as ss
     from stable_baselines3.common.vec_env import VecMonitor
 
-    if seed_set == "test":
-        raise ConfigError("the test suite is kept for the leaderboard; train and validate on 'train'/'validation'")
-    factory = parallel_env_factory(env_id)
-    kwargs = dict(env_kwargs or {})
-    if _accepts(factory, "seed_set"):
-        kwargs["seed_set"] = seed_set
-    if _accepts(factory, "observation_format"):
-        kwargs.setdefault("observation_format", "flat")
-    try:
-        par_env = factory(**kwargs)
-    except TypeError as exc:
-        raise ConfigError(f"--env {env_id}: parallel_env(**{sorted(kwargs)}) failed: {exc}") from exc
-    space = par_env.observation_space(par_env.possible_agents[0])
-    if not isinstance(space, gym.spaces.Box):
-        raise ConfigError(f"--env {env_id}: shared-parameter PPO needs a Box observation per agent, got {space}")
+    par_env = make_parallel_env(env_id, seed_set, env_kwargs)
     vec = ss.pettingzoo_env_to_vec_env_v1(par_env)
     num_cpus = min(n_copies, os.cpu_count() or 1) if vec_env == "subproc" else 0
     with warnings.catch_warnings():

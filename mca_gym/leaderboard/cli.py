@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--suite", default="test", help="seed suite: test (default), validation or train")
     ev.add_argument("--episodes", type=int, default=None, metavar="N", help="play the first N seeds of the suite (default: all)")
     ev.add_argument("--workers", type=int, default=None, metavar="W", help="worker processes (default: min(cpu count, 2))")
+    _add_backend_flags(ev)
     ev.add_argument("--out", default="leaderboards", metavar="DIR", help="leaderboard folder (default: ./leaderboards)")
     ev.add_argument("--name", default=None, help="entry name (default: derived from the spec)")
     ev.add_argument(
@@ -57,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     vf.add_argument("entry", metavar="ENTRY", help="path of the entry JSON")
     vf.add_argument("--episodes", type=int, default=None, metavar="N", help="re-run only the first N seeds")
     vf.add_argument("--workers", type=int, default=None, metavar="W", help="worker processes (default: min(cpu count, 2))")
+    _add_backend_flags(vf)
     vf.add_argument("--no-progress", action="store_true", help="no progress bar (it shows only when stderr is a terminal)")
 
     ag = sub.add_parser("aggregate", help="combine entries of one method (one per training seed) into one with R runs")
@@ -64,6 +66,17 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--name", required=True, help="name of the combined entry")
     ag.add_argument("--out", default="leaderboards", metavar="DIR", help="leaderboard folder (default: ./leaderboards)")
     return parser
+
+
+def _add_backend_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--backend", choices=["process", "ray"], default="process",
+        help="where episodes run: local processes (default) or Ray tasks; results are identical",
+    )
+    parser.add_argument(
+        "--ray-address", default=None, metavar="ADDR",
+        help="Ray cluster for --backend ray (auto, ray://host:10001); default: start a local Ray",
+    )
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -80,12 +93,15 @@ def _evaluate(args: argparse.Namespace) -> int:
         name=args.name,
         training=training,
         progress=not args.no_progress,
+        backend=args.backend,
+        ray_address=args.ray_address,
     )
     agg, ev = entry["aggregates"], entry["evaluation"]
     sr, cr = agg["success"]["mean"], agg["collision"]["mean"]
     print(
         f"wrote {path}: {entry['aggregation']['num_runs']} run(s) x {entry['suite']['num_episodes']} episodes, "
-        f"success rate {sr:.3f}, collision rate {cr:.3f}, {ev['wall_time_s']:.1f} s with {ev['workers']} worker(s)"
+        f"success rate {sr:.3f}, collision rate {cr:.3f}, {ev['wall_time_s']:.1f} s "
+        + (f"with {ev['workers']} worker(s)" if args.backend == "process" else "on Ray")
     )
     return 0
 
@@ -100,7 +116,10 @@ def _render(args: argparse.Namespace) -> int:
 def _verify(args: argparse.Namespace) -> int:
     from mca_gym.leaderboard.verify import verify_entry
 
-    report = verify_entry(args.entry, episodes=args.episodes, workers=args.workers, progress=not args.no_progress)
+    report = verify_entry(
+        args.entry, episodes=args.episodes, workers=args.workers, progress=not args.no_progress,
+        backend=args.backend, ray_address=args.ray_address,
+    )
     for note in report.notes:
         print(f"note: {note}", file=sys.stderr)
     what = f"{report.runs} run(s) x {report.episodes} episode(s)"

@@ -34,7 +34,7 @@ from mca_gym.leaderboard.entry import (
     write_entry,
 )
 from mca_gym.leaderboard.errors import LeaderboardError
-from mca_gym.leaderboard.parallel import Task, default_workers, run_tasks
+from mca_gym.leaderboard.parallel import Task, check_backend, default_workers, run_tasks
 from mca_gym.leaderboard.paths import resolve_portable, scrub_paths
 from mca_gym.leaderboard.runners import EpisodeResult, runner_for
 from mca_gym.leaderboard.specs import PolicySpec, parse_spec, policy_source
@@ -121,9 +121,20 @@ def parse_stored_spec(text: str, reference: str) -> PolicySpec:
 
 
 def play_runs(
-    env_id: str, specs: Sequence[PolicySpec], seeds: Sequence[int], workers: int, *, progress: bool, desc: str
+    env_id: str,
+    specs: Sequence[PolicySpec],
+    seeds: Sequence[int],
+    workers: int,
+    *,
+    progress: bool,
+    desc: str,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> list[list[EpisodeResult]]:
-    """Results of every (run, seed), runs x seeds; trajectories of run 0's first episodes."""
+    """Results of every (run, seed), runs x seeds; trajectories of run 0's first episodes.
+
+    ``backend`` and ``ray_address`` choose where episodes run (:func:`parallel.run_tasks`).
+    """
     runner = runner_for(env_id)
     for spec in specs:  # fail fast, in this process, before any worker starts
         runner.check(env_id, policy_source(spec), seeds[0])
@@ -132,7 +143,7 @@ def play_runs(
         for run, spec in enumerate(specs)
         for j, seed in enumerate(seeds)
     ]
-    flat = run_tasks(tasks, workers, progress=progress, desc=desc)
+    flat = run_tasks(tasks, workers, progress=progress, desc=desc, backend=backend, ray_address=ray_address)
     n = len(seeds)
     return [flat[r * n : (r + 1) * n] for r in range(len(specs))]
 
@@ -194,6 +205,8 @@ def evaluate(
     name: str | None = None,
     training: Any = None,
     progress: bool = True,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """Evaluate one policy (or several runs of one method) and write its entry.
 
@@ -207,6 +220,10 @@ def evaluate(
         name: entry name; default derived from the spec.
         training: training details, a dict (or a list of dicts, one per run).
         progress: show a progress bar when stderr is a terminal.
+        backend: ``"process"`` (local processes, default) or ``"ray"`` (Ray tasks); the
+            episodes' results are the same.
+        ray_address: Ray cluster address for ``backend="ray"``; default the running or a new
+            local Ray instance.
 
     Returns:
         (path of the entry, the entry).
@@ -224,6 +241,7 @@ def evaluate(
     name = check_name(name) if name is not None else default_name(specs)
     path = entry_path(out, env_id, name)
     workers = check_workers(workers)
+    check_backend(backend)
     per_run_training = _training_per_run(training, len(specs))
     sources = [policy_source(s) for s in specs]
     env = runner.describe(env_id, sources[0].observation_format)
@@ -234,7 +252,9 @@ def evaluate(
         details["training"] = info
         runs.append(details)
     start = time.perf_counter()
-    results = play_runs(env_id, specs, seeds, workers, progress=progress, desc=name)
+    results = play_runs(
+        env_id, specs, seeds, workers, progress=progress, desc=name, backend=backend, ray_address=ray_address
+    )
     wall = time.perf_counter() - start
     entry = build_entry(
         name=name,
@@ -246,7 +266,8 @@ def evaluate(
         results=results,
         evaluation={
             "deterministic": True,
-            "workers": workers,
+            "backend": backend,
+            "workers": workers if backend == "process" else None,
             "wall_time_s": round(wall, 3),
             "created_utc": utc_now(),
         },

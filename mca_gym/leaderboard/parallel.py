@@ -1,4 +1,4 @@
-"""Play many episodes, in this process or in a pool of worker processes, with a progress bar.
+"""Play many episodes, in this process, in a pool of worker processes or as Ray tasks, with a progress bar.
 
 Workers are started with the ``forkserver`` method where the platform has it, else ``spawn``
 (never plain ``fork``, which is unsafe with threads from torch or BLAS). Each task builds its
@@ -17,6 +17,7 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
+from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.runners import EpisodeResult, runner_for
 from mca_gym.leaderboard.specs import PolicySpec, policy_source
 
@@ -84,18 +85,44 @@ def _progress(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, unit="episode", disable=None if enabled else True, file=sys.stderr, leave=False)
 
 
-def run_tasks(tasks: Sequence[Task], workers: int, *, progress: bool = True, desc: str = "evaluate") -> list[EpisodeResult]:
-    """Results of the tasks, in task order.
+BACKENDS = ("process", "ray")
+"""Where episodes run: ``process`` (this process or a local pool) or ``ray`` (Ray tasks)."""
+
+
+def check_backend(backend: str) -> str:
+    """The backend name, LeaderboardError for an unknown one."""
+    if backend not in BACKENDS:
+        raise LeaderboardError(f"--backend must be one of {list(BACKENDS)}, got {backend!r}")
+    return backend
+
+
+def run_tasks(
+    tasks: Sequence[Task],
+    workers: int,
+    *,
+    progress: bool = True,
+    desc: str = "evaluate",
+    backend: str = "process",
+    ray_address: str | None = None,
+) -> list[EpisodeResult]:
+    """Results of the tasks, in task order; the same whatever the backend and worker count.
 
     Args:
         tasks: the episodes.
-        workers: processes; 1 plays everything in this process.
+        workers: processes of the ``process`` backend; 1 plays everything in this process.
+            Ray schedules its tasks on the cluster's CPUs instead.
         progress: show a tqdm bar on stderr (only when stderr is a terminal).
         desc: label of the bar.
+        backend: ``"process"`` or ``"ray"`` (:mod:`mca_gym.leaderboard.ray_backend`).
+        ray_address: the Ray cluster for ``backend="ray"``; None: the running or a new local Ray.
 
     Raises:
         LeaderboardError: the first user error a task raised (pending tasks are cancelled).
     """
+    if check_backend(backend) == "ray":
+        from mca_gym.leaderboard.ray_backend import run_tasks_ray
+
+        return run_tasks_ray(tasks, address=ray_address, progress=progress, desc=desc)
     results: list[EpisodeResult | None] = [None] * len(tasks)
     with _progress(len(tasks), desc, progress) as bar:
         if workers <= 1 or len(tasks) <= 1:

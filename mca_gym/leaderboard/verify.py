@@ -19,6 +19,7 @@ from mca_gym.generator import SUITES, seeds_hash
 from mca_gym.leaderboard.entry import compute_aggregates, package_versions, read_entry
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.evaluation import check_workers, parse_stored_spec, play_runs
+from mca_gym.leaderboard.parallel import check_backend
 from mca_gym.leaderboard.runners import runner_for
 from mca_gym.leaderboard.specs import policy_source
 
@@ -102,9 +103,17 @@ def _check_integrity(entry: Mapping[str, Any], report: VerifyReport) -> None:
 
 
 def verify_entry(
-    path: str | Path, *, episodes: int | None = None, workers: int | None = None, progress: bool = True
+    path: str | Path,
+    *,
+    episodes: int | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> VerifyReport:
     """Re-run the entry at ``path`` (all its episodes or the first ``episodes`` seeds of each run).
+
+    ``backend`` (``"process"`` or ``"ray"``) and ``ray_address`` choose where episodes run.
 
     Raises:
         LeaderboardError: for an unreadable entry, a bad ``episodes`` or a policy that
@@ -136,7 +145,10 @@ def verify_entry(
         report.notes.append("package versions differ from the entry's: " + ", ".join(changed))
 
     _check_integrity(entry, report)
-    results = play_runs(env_id, specs, seeds, workers, progress=progress, desc=f"verify {entry['name']}")
+    results = play_runs(
+        env_id, specs, seeds, workers, progress=progress, desc=f"verify {entry['name']}",
+        backend=check_backend(backend), ray_address=ray_address,
+    )
     stored_eps = {(int(ep["run"]), int(ep["seed"])): ep["metrics"] for ep in entry["episodes"]}
     for r, run_results in enumerate(results):
         for res in run_results:

@@ -49,7 +49,15 @@ default:
     # third of the commands would sit at the clip bounds (full speed / full lock); with 0.6, 10 %.
     log_std_init: -0.5
 
-MCAWaypoint-v0: {}
+# Training reward: the env's default weights except the actuator terms, 10x smaller. With the
+# default steering_rate -0.2 the penalty dominated early returns (about -93 per episode) and PPO
+# learned to hardly steer: 2M steps reached 13 % test success, most episodes timing out near the
+# last waypoint at ~0.5 m/s. The leaderboard scores smoothness with its own metrics, so the
+# training reward only needs to keep the actuators from chattering.
+MCAWaypoint-v0:
+  n_timesteps: 1000000
+  env_kwargs:
+    reward_weights: {steering_rate: -0.02, acceleration: -0.01}
 
 # The variants are not tuned separately; only their budgets differ, by difficulty (a guess).
 MCAWaypointOpen-v0:
@@ -64,4 +72,12 @@ MCAWaypointDynamic-v0:
 # same 4,096 transitions per update. Timesteps count follower steps (2 per formation step).
 formation_v0:
   n_envs: 4
-  n_timesteps: 4000000
+  n_timesteps: 1000000
+  # Followers' training reward: the same 10x smaller actuator penalties as MCAWaypoint-v0's,
+  # and a collision cost of 100 instead of 20. Any contact ends the episode for everyone, and
+  # the per-step formation-error and heading terms are negative (about -0.1 per step while
+  # lagging), so with -20 a crash 200 steps before the end cost no more than driving on: a
+  # first 400k-step run learned to track (mean error 1-2.5 m) and collided in every validation
+  # episode.
+  env_kwargs:
+    reward_weights: {steering_rate: -0.02, acceleration: -0.01, collision: -100.0}

@@ -33,6 +33,10 @@ default:
   policy_kwargs:
     net_arch: [256, 256]
 
-MCAWaypoint-v0: {}
+# The same training reward as ppo.yml's MCAWaypoint-v0 block (actuator penalties 10x smaller).
+MCAWaypoint-v0:
+  n_timesteps: 100000
+  env_kwargs:
+    reward_weights: {steering_rate: -0.02, acceleration: -0.01}
 MCAWaypointOpen-v0:
   n_timesteps: 300000

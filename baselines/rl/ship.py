@@ -1,0 +1,102 @@
+"""Copy finished training runs into the repo as shipped baselines, with their training details.
+
+    python -m baselines.rl.ship runs/MCAWaypoint-v0__ppo__s1 runs/MCAWaypoint-v0__ppo__s2 runs/MCAWaypoint-v0__ppo__s3
+
+For each run folder this copies the policy chosen on the **validation** layouts during training
+(``best/``, the EvalCallback's best mean reward; ``--which final`` takes the last model instead)
+to ``baselines/rl/checkpoints/<run name>/`` as ``model.zip`` + ``vecnormalize.pkl`` +
+``training.json``, and writes one training-details file for the method,
+``baselines/rl/checkpoints/<env>__<algo>.training.json`` (a list, one object per run: algorithm,
+env, seed, timesteps, wall time, steps/s, hyperparameters, which checkpoint and its validation
+score), to pass to ``mca-leaderboard evaluate --training-info``. It prints that command.
+The test suite plays no part in choosing what is shipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+DEFAULT_DEST = Path("baselines/rl/checkpoints")
+KEEP_FIELDS = (
+    "algorithm", "sb3_class", "env_id", "seed", "run_name", "observation_format", "train_seed_set", "eval_seed_set",
+    "eval_layouts", "total_timesteps", "n_envs", "normalize", "hyperparameters", "torch_threads", "device",
+    "package_versions", "git_commit", "status", "timesteps", "wall_time_s", "steps_per_second", "eval",
+)
+"""The fields of a run's training.json that are shipped (machine paths and pids are dropped)."""
+
+
+def _read(path: Path) -> dict[str, Any]:
+    with open(path, encoding="utf-8") as f:
+        return json.load(f)
+
+
+def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
+    """Copy one run's chosen model and statistics to ``dest/<run name>/``; returns its training details.
+
+    Raises:
+        FileNotFoundError: the run has no training.json or no such model.
+    """
+    record = _read(run_dir / "training.json")
+    if record.get("status") != "finished":
+        raise ValueError(f"{run_dir}: status {record.get('status')!r}; ship finished runs only")
+    src = run_dir / "best" if which == "best" else run_dir
+    model, stats = src / "model.zip", src / "vecnormalize.pkl"
+    for path in (model, stats):
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} not found")
+    selected: dict[str, Any] = {"which": which}
+    if which == "best" and (src / "best.json").is_file():
+        selected.update(_read(src / "best.json"))
+    out = dest / record["run_name"]
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(model, out / "model.zip")
+    shutil.copyfile(stats, out / "vecnormalize.pkl")
+    shipped = {k: record[k] for k in KEEP_FIELDS if k in record}
+    shipped["shipped_checkpoint"] = selected
+    (out / "training.json").write_text(json.dumps(shipped, indent=2) + "\n", encoding="utf-8")
+    return {
+        "algorithm": record["algorithm"],
+        "env_id": record["env_id"],
+        "seed": record["seed"],
+        "total_timesteps": record.get("timesteps", record.get("total_timesteps")),
+        "n_envs": record.get("n_envs"),
+        "wall_time_s": record.get("wall_time_s"),
+        "steps_per_second": record.get("steps_per_second"),
+        "hyperparameters": record.get("hyperparameters"),
+        "checkpoint": selected,
+        "git_commit": record.get("git_commit"),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; exit 2 with one line on a bad run folder."""
+    p = argparse.ArgumentParser(prog="python -m baselines.rl.ship", description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", type=Path, help="finished run folders of one env and algorithm (one per seed)")
+    p.add_argument("--which", choices=["best", "final"], default="best", help="best on validation (default) or the last model")
+    p.add_argument("--dest", type=Path, default=DEFAULT_DEST, help="where shipped checkpoints go")
+    args = p.parse_args(argv)
+    try:
+        infos = [ship_run(run, args.dest, args.which) for run in args.runs]
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    methods = {(i["env_id"], i["algorithm"]) for i in infos}
+    if len(methods) != 1:
+        print(f"error: the runs mix env/algorithm pairs {sorted(methods)}; ship one method at a time", file=sys.stderr)
+        return 2
+    env_id, algo = methods.pop()
+    info_path = args.dest / f"{env_id}__{algo}.training.json"
+    info_path.write_text(json.dumps(infos, indent=2) + "\n", encoding="utf-8")
+    policies = " ".join(f"--policy sb3:{algo}:{args.dest / (env_id + '__' + algo + '__s' + str(i['seed']))}/model.zip" for i in infos)
+    print(f"wrote {info_path}\nmca-leaderboard evaluate --env {env_id} {policies} --name {algo} --training-info {info_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
