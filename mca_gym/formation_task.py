@@ -55,7 +55,7 @@ Reward terms (per follower, unweighted, in ``info["reward_terms"]``)
     step (m); ``heading`` ``1 - cos(theta_T - theta)``; ``success`` 1 when the leader reaches its
     final waypoint; ``collision`` 1 on the follower's own contact; ``steering_rate`` and
     ``acceleration`` as in MCAWaypoint (squared actual changes as fractions of the actuator
-    limits). A learning leader gets MCAWaypoint's terms (:class:`mca_gym.config.RewardWeights`).
+    limits); ``alive`` 1 every step (weight 0 by default). A learning leader gets MCAWaypoint's terms (:class:`mca_gym.config.RewardWeights`).
 """
 
 from __future__ import annotations
@@ -167,6 +167,10 @@ class FormationRewardWeights:
     """Per unit of squared steering change as a fraction of what the actuator allows."""
     acceleration: float = -0.05
     """Per unit of squared speed change as a fraction of what the actuator allows."""
+    alive: float = 0.0
+    """Per step (the term is 1 every step). 0 by default; a positive weight is a survival bonus
+    for training: any contact ends the episode for everyone, and with only the negative
+    per-step terms an early crash can cost less than driving on."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -653,6 +657,7 @@ class FormationTask:
             "collision": 1.0 if collision else 0.0,
             "steering_rate": dg * dg,
             "acceleration": dv * dv,
+            "alive": 1.0,
         }, d
 
     def leader_terms(self, world: World, d_before: float, d_after: float, v_before: float, gamma_before: float,

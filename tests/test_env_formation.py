@@ -301,11 +301,17 @@ def test_reward_terms_and_cost():
     for agent, info in infos.items():
         terms = info["reward_terms"]
         assert set(terms) == {"progress", "formation_error", "heading", "success", "collision", "steering_rate",
-                              "acceleration"}
+                              "acceleration", "alive"}
+        assert terms["alive"] == 1.0 and w.alive == 0.0  # the survival bonus is off by default
         assert rew[agent] == pytest.approx(sum(getattr(w, k) * v for k, v in terms.items()))
         assert terms["formation_error"] == pytest.approx(info["formation_error"])
         assert info["cost"] == 1.0  # every clearance is below the 100 m safety margin
     assert w.collision == -5.0
+    bonus = formation_v0.parallel_env(scenario=SCENARIO, reward_weights={"collision": -5.0, "alive": 0.25}, safety_margin=100.0)
+    obs, _ = bonus.reset(seed=0)
+    _, rew_bonus, *_ = bonus.step({a: track(obs[a]) for a in bonus.agents})
+    for agent in rew:  # same first step, the bonus added on top
+        assert rew_bonus[agent] == pytest.approx(rew[agent] + 0.25)
 
 
 # -------------------------------------------------------------------------- leaders and modes

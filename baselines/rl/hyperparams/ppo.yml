@@ -74,10 +74,11 @@ formation_v0:
   n_envs: 4
   n_timesteps: 1000000
   # Followers' training reward: the same 10x smaller actuator penalties as MCAWaypoint-v0's,
-  # and a collision cost of 100 instead of 20. Any contact ends the episode for everyone, and
-  # the per-step formation-error and heading terms are negative (about -0.1 per step while
-  # lagging), so with -20 a crash 200 steps before the end cost no more than driving on: a
-  # first 400k-step run learned to track (mean error 1-2.5 m) and collided in every validation
-  # episode.
+  # a survival bonus of 0.1 per step and a collision cost of 50. Any contact ends the episode
+  # for everyone, and the default per-step terms are all negative (formation error, heading),
+  # so a crash could cost less than driving on. Measured on seed 1, validation layouts: with
+  # collision -20 and no bonus PPO learned to track (mean error 1-2.5 m)
+  # and collided in every validation episode by 400k steps; with collision -100 and no bonus
+  # it learned to hang back (errors of 7-40 m) and still collided.
   env_kwargs:
-    reward_weights: {steering_rate: -0.02, acceleration: -0.01, collision: -100.0}
+    reward_weights: {steering_rate: -0.02, acceleration: -0.01, collision: -50.0, alive: 0.1}

@@ -34,8 +34,10 @@ default:
     net_arch: [256, 256]
 
 # The same training reward as ppo.yml's MCAWaypoint-v0 block (actuator penalties 10x smaller).
+# 150k steps (~300 episodes) is what three seeds could get in one session on two shared cores
+# at ~130-160 steps/s; it is a small budget next to PPO's 1M, chosen by time, not by tuning.
 MCAWaypoint-v0:
-  n_timesteps: 100000
+  n_timesteps: 150000
   env_kwargs:
     reward_weights: {steering_rate: -0.02, acceleration: -0.01}
 MCAWaypointOpen-v0:
