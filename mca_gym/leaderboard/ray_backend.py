@@ -46,7 +46,10 @@ def run_tasks_ray(
     ray = _ray()
     started = False
     if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise LeaderboardError(f"cannot start or reach Ray (address {address!r}): {exc}") from None
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(play_task)
