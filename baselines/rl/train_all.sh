@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
 # Launch, or resume, the shipped RL baseline runs in the background, one after another.
+# Afterwards `python -m baselines.rl.ship RUN...` copies a method's runs into
+# baselines/rl/checkpoints/ and prints the leaderboard command for its entry.
 #
 #   bash baselines/rl/train_all.sh                      # every run of RUNS, under nohup
 #   RUNS="MCAWaypoint-v0:ppo:1" EXTRA="--n-envs 4" bash baselines/rl/train_all.sh
@@ -21,7 +23,7 @@ if [[ -z "${PYTHON:-}" ]]; then
   if [[ -x .venv/bin/python ]]; then PYTHON=.venv/bin/python; else PYTHON=python; fi
 fi
 OUT=${OUT:-runs}
-RUNS=${RUNS:-"MCAWaypoint-v0:ppo:1 MCAWaypoint-v0:ppo:2 MCAWaypoint-v0:ppo:3 MCAWaypoint-v0:sac:1 MCAWaypoint-v0:td3:1 formation_v0:ppo:1"}
+RUNS=${RUNS:-"MCAWaypoint-v0:ppo:1 MCAWaypoint-v0:ppo:2 MCAWaypoint-v0:ppo:3 MCAWaypoint-v0:sac:1 MCAWaypoint-v0:sac:2 MCAWaypoint-v0:sac:3 formation_v0:ppo:1 formation_v0:ppo:2 formation_v0:ppo:3"}
 EXTRA=${EXTRA:-}
 mkdir -p "$OUT/logs"
 
