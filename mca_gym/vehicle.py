@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mca_gym.validation import require_positive
+
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -40,10 +42,7 @@ class VehicleParams:
     """Largest |dgamma/dt|, in rad/s."""
 
     def __post_init__(self) -> None:
-        for name in ("wheelbase", "radius", "v_max", "gamma_max", "accel_max", "steer_rate_max"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"VehicleParams.{name} must be a positive finite number, got {value!r}")
+        require_positive("VehicleParams", self, ("wheelbase", "radius", "v_max", "gamma_max", "accel_max", "steer_rate_max"))
         if not (math.isfinite(self.v_min) and self.v_min < self.v_max):
             raise ValueError(f"VehicleParams.v_min must be finite and below v_max, got {self.v_min!r}")
         if self.gamma_max >= math.pi / 2:

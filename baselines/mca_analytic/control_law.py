@@ -56,6 +56,7 @@ from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
 from mca_gym.geometry import wrap_angle
+from mca_gym.validation import require_positive
 from mca_gym.vehicle import VehicleParams
 
 HALF_PI = 0.5 * math.pi
@@ -98,10 +99,7 @@ class Gains:
     """Gain of the sin^2(e_RT) / (sin e_theta cos e_theta) term of eq. 13, in 1/m."""
 
     def __post_init__(self) -> None:
-        for name in ("K_d", "K_l", "K_o", "K_x", "K_theta", "K_RT"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"Gains.{name} must be a positive finite number, got {value!r}")
+        require_positive("Gains", self, ("K_d", "K_l", "K_o", "K_x", "K_theta", "K_RT"))
 
 
 @dataclass(frozen=True)
@@ -127,10 +125,7 @@ class Regularization:
     a guard against floating-point overflow of d^2 terms)."""
 
     def __post_init__(self) -> None:
-        for name in ("sin_eps", "cos_eps", "d_fade", "d_max"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"Regularization.{name} must be positive and finite, got {value!r}")
+        require_positive("Regularization", self, ("sin_eps", "cos_eps", "d_fade", "d_max"))
         if self.sin_eps >= 1.0 or self.cos_eps >= 1.0:
             raise ValueError("Regularization.sin_eps and cos_eps must be below 1")
 
@@ -149,10 +144,7 @@ class RecoveryGains:
     circle on its side is unreachable by turning toward it: the car drives straight instead."""
 
     def __post_init__(self) -> None:
-        for name in ("speed", "heading_gain", "circle_factor"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"RecoveryGains.{name} must be positive and finite, got {value!r}")
+        require_positive("RecoveryGains", self, ("speed", "heading_gain", "circle_factor"))
 
 
 class TrackingErrors(NamedTuple):

@@ -107,6 +107,7 @@ import numpy as np
 from baselines.mca_analytic.limit_cycle import influence_ellipse, is_hindering
 from baselines.mca_analytic.selection import MCAConfig, closest_hindering, mca_command, saturate_and_rate_limit
 from mca_gym.geometry import wrap_angle
+from mca_gym.validation import require_non_negative, require_positive
 from mca_gym.vehicle import VehicleParams, command_to_action
 
 #: Whether :func:`mca_command` takes the obstacles' velocities (the moving-obstacle extension).
@@ -162,16 +163,11 @@ class FormationConfig:
     """Node rates above this (m/s) are discarded as glitches (item 2)."""
 
     def __post_init__(self) -> None:
-        for name in ("lead", "yield_horizon", "emergency_horizon", "min_leader_speed", "max_node_rate"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"FormationConfig.{name} must be positive and finite, got {value!r}")
-        for name in (
-            "lead_per_lateral", "gap", "emergency_gap", "priority_lateral", "stationary_speed", "curvature_time_constant"
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"FormationConfig.{name} must be finite and >= 0, got {value!r}")
+        require_positive("FormationConfig", self, ("lead", "yield_horizon", "emergency_horizon", "min_leader_speed", "max_node_rate"))
+        require_non_negative(
+            "FormationConfig", self,
+            ("lead_per_lateral", "gap", "emergency_gap", "priority_lateral", "stationary_speed", "curvature_time_constant"),
+        )
         for name in ("speed_gain", "neighbour_size"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0.0):

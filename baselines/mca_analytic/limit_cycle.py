@@ -106,6 +106,17 @@ def avoidance_direction(y_RO: float) -> int:
     return 1 if y_RO >= 0.0 else -1
 
 
+def _segment_in_unit_axes(
+    p0_xy: Sequence[float], p1_xy: Sequence[float], center_xy: Sequence[float], a: float, b: float, omega: float
+) -> tuple[float, float, float, float]:
+    """The segment p0 -> p1 as u0 + t du, t in [0, 1], in the ellipse's axes scaled by (1/a, 1/b)
+    (the ellipse of eq. 3-5 is then the unit circle); returns (u0x, u0y, dux, duy)."""
+    c, s = math.cos(omega), math.sin(omega)
+    x0, y0 = float(p0_xy[0]) - float(center_xy[0]), float(p0_xy[1]) - float(center_xy[1])
+    dx, dy = float(p1_xy[0]) - float(p0_xy[0]), float(p1_xy[1]) - float(p0_xy[1])
+    return (c * x0 + s * y0) / a, (-s * x0 + c * y0) / b, (c * dx + s * dy) / a, (-s * dx + c * dy) / b
+
+
 def segment_min_level(
     p0_xy: Sequence[float],
     p1_xy: Sequence[float],
@@ -119,11 +130,7 @@ def segment_min_level(
     In the ellipse's axes scaled by (1/a, 1/b), F is |u0 + t du|^2, a convex quadratic in t whose
     minimum over [0, 1] is at t* = clip(-u0.du / |du|^2, 0, 1).
     """
-    c, s = math.cos(omega), math.sin(omega)
-    x0, y0 = float(p0_xy[0]) - float(center_xy[0]), float(p0_xy[1]) - float(center_xy[1])
-    dx, dy = float(p1_xy[0]) - float(p0_xy[0]), float(p1_xy[1]) - float(p0_xy[1])
-    u0x, u0y = (c * x0 + s * y0) / a, (-s * x0 + c * y0) / b
-    dux, duy = (c * dx + s * dy) / a, (-s * dx + c * dy) / b
+    u0x, u0y, dux, duy = _segment_in_unit_axes(p0_xy, p1_xy, center_xy, a, b, omega)
     den = dux * dux + duy * duy
     t = 0.0 if den <= 0.0 else min(max(-(u0x * dux + u0y * duy) / den, 0.0), 1.0)
     ux, uy = u0x + t * dux, u0y + t * duy
@@ -143,11 +150,7 @@ def segment_entry_fraction(
     0 when p0 is inside; None when the segment misses the ellipse. Closed form: the smaller root
     of |u0 + t du|^2 = 1 in the scaled axes of :func:`segment_min_level`.
     """
-    c, s = math.cos(omega), math.sin(omega)
-    x0, y0 = float(p0_xy[0]) - float(center_xy[0]), float(p0_xy[1]) - float(center_xy[1])
-    dx, dy = float(p1_xy[0]) - float(p0_xy[0]), float(p1_xy[1]) - float(p0_xy[1])
-    u0x, u0y = (c * x0 + s * y0) / a, (-s * x0 + c * y0) / b
-    dux, duy = (c * dx + s * dy) / a, (-s * dx + c * dy) / b
+    u0x, u0y, dux, duy = _segment_in_unit_axes(p0_xy, p1_xy, center_xy, a, b, omega)
     qc = u0x * u0x + u0y * u0y - 1.0
     if qc <= 0.0:
         return 0.0

@@ -68,6 +68,7 @@ from baselines.mca_analytic.control_law import (
     recovery_control,
 )
 from baselines.mca_analytic.limit_cycle import influence_ellipse, limit_cycle_setpoint
+from mca_gym.validation import require_non_negative, require_positive
 from mca_gym.vehicle import VehicleParams, rate_limit
 
 #: The vehicle's pose in its own frame.
@@ -131,14 +132,8 @@ class MCAConfig:
     ellipse (module docstring, item 5); False for ablations."""
 
     def __post_init__(self) -> None:
-        for name in ("margin", "mu", "avoid_speed", "control_period", "stop_radius", "prediction_speed"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"MCAConfig.{name} must be positive and finite, got {value!r}")
-        for name in ("R_S", "guard_margin", "prediction_horizon", "reaction_time"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"MCAConfig.{name} must be finite and >= 0, got {value!r}")
+        require_positive("MCAConfig", self, ("margin", "mu", "avoid_speed", "control_period", "stop_radius", "prediction_speed"))
+        require_non_negative("MCAConfig", self, ("R_S", "guard_margin", "prediction_horizon", "reaction_time"))
         if not self.line_scale > 0.0:  # math.inf allowed: the law as printed
             raise ValueError(f"MCAConfig.line_scale must be positive (math.inf allowed), got {self.line_scale!r}")
 

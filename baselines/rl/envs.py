@@ -101,6 +101,12 @@ class LayoutCycle(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
+def check_training_seed_set(seed_set: str) -> None:
+    """ConfigError for ``"test"``: the test suite is kept for the leaderboard."""
+    if seed_set == "test":
+        raise ConfigError("the test suite is kept for the leaderboard; train and validate on 'train'/'validation'")
+
+
 def env_kwargs_for(env_id: str, seed_set: str, env_kwargs: Mapping[str, Any] | None) -> dict[str, Any]:
     """Keyword arguments of ``gym.make``: mca_gym envs get the flat observation and the seed set."""
     kwargs = dict(env_kwargs or {})
@@ -126,8 +132,7 @@ def make_env(
 
     Observation normalization (VecNormalize) is applied on the vector env, see :func:`normalize`.
     """
-    if seed_set == "test":
-        raise ConfigError("the test suite is kept for the leaderboard; train and validate on 'train'/'validation'")
+    check_training_seed_set(seed_set)
     kwargs = env_kwargs_for(env_id, seed_set, env_kwargs)
     mca = is_mca_env(env_id)
 
@@ -193,8 +198,7 @@ def make_parallel_env(env_id: str, seed_set: str = TRAIN_SEED_SET, env_kwargs: M
     Used by the SB3 path (SuperSuit, :func:`make_parallel_vec_env`) and by RLlib
     (``baselines.rl.train_rllib``), so both train on the same observations.
     """
-    if seed_set == "test":
-        raise ConfigError("the test suite is kept for the leaderboard; train and validate on 'train'/'validation'")
+    check_training_seed_set(seed_set)
     factory = parallel_env_factory(env_id)
     kwargs = dict(env_kwargs or {})
     if _accepts(factory, "seed_set"):

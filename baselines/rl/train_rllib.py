@@ -158,8 +158,7 @@ def make_rllib_env(config: Mapping[str, Any]) -> Any:
         return ParallelPettingZooEnv(envs.make_parallel_env(env_id, seed_set, env_kwargs))
     import gymnasium as gym
 
-    if seed_set == "test":
-        raise ConfigError("the test suite is kept for the leaderboard; train and validate on 'train'/'validation'")
+    envs.check_training_seed_set(seed_set)
     return gym.make(env_id, **envs.env_kwargs_for(env_id, seed_set, env_kwargs))
 
 
@@ -356,25 +355,26 @@ def train(args: RLlibArgs) -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser."""
+    d = RLlibArgs()
     p = argparse.ArgumentParser(
         prog="python -m baselines.rl.train_rllib",
         description="Train PPO with RLlib (new API stack) on an mca_gym env, on a local Ray or an existing cluster.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--env", default="formation_v0", help="formation_v0 (shared-parameter followers) or a Gymnasium id such as MCAWaypoint-v0")
-    p.add_argument("--seed", type=int, default=1, help="seed of the run (RLlib's debugging seed); part of the run name")
-    p.add_argument("--timesteps", type=int, default=None, help="env steps to reach (default: ppo.yml's n_timesteps)")
-    p.add_argument("--iterations", type=int, default=None, help="stop after this many training iterations of this invocation")
-    p.add_argument("--address", default=None, help="Ray cluster address (auto, ray://host:10001); default: start a local Ray")
-    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
-    p.add_argument("--num-env-runners", type=int, default=0, help="sampling actors (0: sample in the driver)")
-    p.add_argument("--envs-per-runner", type=int, default=None, help="env copies per runner (default: ppo.yml's n_envs)")
-    p.add_argument("--train-batch-size", type=int, default=None, help="transitions per iteration (default: n_steps * n_envs of ppo.yml)")
-    p.add_argument("--minibatch-size", type=int, default=None, help="SGD minibatch (default: ppo.yml's batch_size)")
-    p.add_argument("--num-epochs", type=int, default=None, help="SGD epochs per iteration (default: ppo.yml's n_epochs)")
-    p.add_argument("--checkpoint-every", type=int, default=10, help="iterations between checkpoints")
-    p.add_argument("--out", default="runs", help="folder under which the run folder is created")
-    p.add_argument("--run-name", default=None, help="run folder name (default: ENV__rllib_ppo__sSEED)")
+    p.add_argument("--env", default=d.env, help="formation_v0 (shared-parameter followers) or a Gymnasium id such as MCAWaypoint-v0")
+    p.add_argument("--seed", type=int, default=d.seed, help="seed of the run (RLlib's debugging seed); part of the run name")
+    p.add_argument("--timesteps", type=int, default=d.timesteps, help="env steps to reach (default: ppo.yml's n_timesteps)")
+    p.add_argument("--iterations", type=int, default=d.iterations, help="stop after this many training iterations of this invocation")
+    p.add_argument("--address", default=d.address, help="Ray cluster address (auto, ray://host:10001); default: start a local Ray")
+    p.add_argument("--num-cpus", type=int, default=d.num_cpus, help="CPUs of the local Ray (default: all)")
+    p.add_argument("--num-env-runners", type=int, default=d.num_env_runners, help="sampling actors (0: sample in the driver)")
+    p.add_argument("--envs-per-runner", type=int, default=d.envs_per_runner, help="env copies per runner (default: ppo.yml's n_envs)")
+    p.add_argument("--train-batch-size", type=int, default=d.train_batch_size, help="transitions per iteration (default: n_steps * n_envs of ppo.yml)")
+    p.add_argument("--minibatch-size", type=int, default=d.minibatch_size, help="SGD minibatch (default: ppo.yml's batch_size)")
+    p.add_argument("--num-epochs", type=int, default=d.num_epochs, help="SGD epochs per iteration (default: ppo.yml's n_epochs)")
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, help="iterations between checkpoints")
+    p.add_argument("--out", default=d.out, help="folder under which the run folder is created")
+    p.add_argument("--run-name", default=d.run_name, help="run folder name (default: ENV__rllib_ppo__sSEED)")
     p.add_argument("--resume", action="store_true", help="continue the run from its checkpoint")
     p.add_argument("--no-progress-bar", dest="progress_bar", action="store_false", help="no progress bar")
     return p

@@ -79,7 +79,8 @@ def _context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("spawn")
 
 
-def _progress(total: int, desc: str, enabled: bool):
+def progress_bar(total: int, desc: str, enabled: bool):
+    """A tqdm bar over episodes on stderr (shown only when stderr is a terminal and ``enabled``)."""
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, unit="episode", disable=None if enabled else True, file=sys.stderr, leave=False)
@@ -124,7 +125,7 @@ def run_tasks(
 
         return run_tasks_ray(tasks, address=ray_address, progress=progress, desc=desc)
     results: list[EpisodeResult | None] = [None] * len(tasks)
-    with _progress(len(tasks), desc, progress) as bar:
+    with progress_bar(len(tasks), desc, progress) as bar:
         if workers <= 1 or len(tasks) <= 1:
             with _single_thread_here():
                 for i, task in enumerate(tasks):

@@ -41,7 +41,7 @@ def run_tasks_ray(
         LeaderboardError: Ray is missing, or the first user error a task raised (the other
             tasks are cancelled).
     """
-    from mca_gym.leaderboard.parallel import _progress, play_task
+    from mca_gym.leaderboard.parallel import play_task, progress_bar
 
     ray = _ray()
     started = False
@@ -57,7 +57,7 @@ def run_tasks_ray(
         index = {ref: i for i, ref in enumerate(refs)}
         results: list[EpisodeResult | None] = [None] * len(tasks)
         pending = list(refs)
-        with _progress(len(tasks), desc, progress) as bar:
+        with progress_bar(len(tasks), desc, progress) as bar:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 for ref in done:

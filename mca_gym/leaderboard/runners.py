@@ -9,6 +9,7 @@ formation env, :data:`FORMATION`) is one more :class:`Runner` in :func:`runner_f
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import math
 from collections.abc import Callable, Mapping
@@ -180,8 +181,7 @@ def _drive(env: gym.Env, source: PolicySource, seed: int, max_steps: int | None)
 
 
 def _waypoint_describe(env_id: str, observation_format: str) -> dict[str, Any]:
-    env = _make_waypoint(env_id, observation_format)
-    try:
+    with contextlib.closing(_make_waypoint(env_id, observation_format)) as env:
         u = env.unwrapped
         return {
             "kind": "waypoint",
@@ -191,23 +191,17 @@ def _waypoint_describe(env_id: str, observation_format: str) -> dict[str, Any]:
             "safety_margin_m": u.safety_margin,
             "wheelbase_m": u.vehicle_params.wheelbase,
         }
-    finally:
-        env.close()
 
 
 def _waypoint_check(env_id: str, source: PolicySource, seed: int) -> None:
-    env = _make_waypoint(env_id, source.observation_format)
-    try:
+    with contextlib.closing(_make_waypoint(env_id, source.observation_format)) as env:
         _drive(env, source, seed, max_steps=1)
-    finally:
-        env.close()
 
 
 def _waypoint_play(env_id: str, source: PolicySource, seed: int, keep_trajectory: bool) -> EpisodeResult:
     from mca_gym.metrics import episode_metrics, to_json_safe
 
-    env = _make_waypoint(env_id, source.observation_format)
-    try:
+    with contextlib.closing(_make_waypoint(env_id, source.observation_format)) as env:
         _drive(env, source, seed, max_steps=None)
         trace = env.trace
         u = env.unwrapped
@@ -216,8 +210,6 @@ def _waypoint_play(env_id: str, source: PolicySource, seed: int, keep_trajectory
         if keep_trajectory:
             trajectory = trajectory_record(seed, {"ego": (trace.x, trace.y)}, layout_record(u.scenario))
         return EpisodeResult(int(seed), metrics, trajectory)
-    finally:
-        env.close()
 
 
 WAYPOINT = Runner(
@@ -290,8 +282,7 @@ def _formation_drive(env: Any, source: PolicySource, seed: int, max_steps: int |
 
 
 def _formation_describe(env_id: str, observation_format: str) -> dict[str, Any]:
-    env = _make_formation(env_id, observation_format)
-    try:
+    with contextlib.closing(_make_formation(env_id, observation_format)) as env:
         return {
             "kind": "formation",
             "difficulty": env.difficulty,
@@ -303,24 +294,18 @@ def _formation_describe(env_id: str, observation_format: str) -> dict[str, Any]:
             "safety_margin_m": env.safety_margin,
             "wheelbase_m": env.vehicle_params.wheelbase,
         }
-    finally:
-        env.close()
 
 
 def _formation_check(env_id: str, source: PolicySource, seed: int) -> None:
-    env = _make_formation(env_id, source.observation_format)
-    try:
+    with contextlib.closing(_make_formation(env_id, source.observation_format)) as env:
         _formation_drive(env, source, seed, max_steps=1)
-    finally:
-        env.close()
 
 
 def _formation_play(env_id: str, source: PolicySource, seed: int, keep_trajectory: bool) -> EpisodeResult:
     from mca_gym.metrics import episode_metrics, to_json_safe
     from mca_gym.recording import trace_from_steps
 
-    env = _make_formation(env_id, source.observation_format)
-    try:
+    with contextlib.closing(_make_formation(env_id, source.observation_format)) as env:
         rec = _formation_drive(env, source, seed, max_steps=None)
         per_agent, traces = [], {}
         for a in env.possible_agents:
@@ -344,8 +329,6 @@ def _formation_play(env_id: str, source: PolicySource, seed: int, keep_trajector
             paths.update({a: (t.x, t.y) for a, t in traces.items()})
             trajectory = trajectory_record(seed, paths, layout_record(env.scenario.leader))
         return EpisodeResult(int(seed), to_json_safe(metrics), trajectory)
-    finally:
-        env.close()
 
 
 FORMATION = Runner(
