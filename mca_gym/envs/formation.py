@@ -72,7 +72,8 @@ Arguments
     ``leader_policy``, ``vehicle``, ``sensors``, ``task``
     (:class:`mca_gym.formation_task.FormationTaskConfig` or dict), ``reward_weights``,
     ``leader_reward_weights``, ``safety_margin`` (m), ``n_substeps``, ``max_cycles``,
-    ``render_mode``. Unknown arguments raise ValueError.
+    ``render_mode``, ``render_config`` (:class:`mca_gym.rendering.RenderConfig` or dict). Unknown
+    arguments raise ValueError.
 
 Version History
     v0: initial release.
@@ -110,7 +111,7 @@ from mca_gym.formation_task import (
 )
 from mca_gym.generator import SUITES
 from mca_gym.observation import ObservationLayout, fill_waypoint_observation
-from mca_gym.rendering import RenderingMixin
+from mca_gym.rendering import RenderConfig, RenderingMixin
 from mca_gym.sensors import Lidar
 from mca_gym.vehicle import VehicleParams, action_to_command, validate_action
 from mca_gym.world import World
@@ -155,6 +156,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         n_substeps: int = 2,
         max_cycles: int | None = None,
         render_mode: str | None = None,
+        render_config: RenderConfig | Mapping[str, Any] | None = None,
         **unknown: Any,
     ) -> None:
         if unknown:
@@ -207,6 +209,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         self.max_cycles = max_cycles
         self.control_period = CONTROL_PERIOD
         self.render_mode = render_mode
+        self.render_config = from_mapping(RenderConfig, render_config, "render_config")
         self._fixed_scenario = None if scenario is None else self._load(scenario)
 
         self.followers = [f"follower_{k}" for k in range(self.n_followers)]

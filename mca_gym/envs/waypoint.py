@@ -38,7 +38,8 @@ Arguments
     ``difficulty``, ``scenario``, ``seed_set``, ``observation_format``, ``vehicle``
     (:class:`VehicleParams` or dict), ``sensors`` (:class:`SensorConfig` or dict),
     ``reward_weights`` (:class:`RewardWeights` or dict), ``safety_margin`` (m), ``n_substeps``,
-    ``render_mode``.
+    ``render_mode``, ``render_config`` (:class:`mca_gym.rendering.RenderConfig` or dict: picture
+    size, and a camera that frames the layout or follows the vehicle).
 
 Version History
     v0: initial release.
@@ -56,7 +57,7 @@ from gymnasium import spaces
 from mca_gym.config import RewardWeights, SensorConfig, from_mapping, waypoint_reward_terms
 from mca_gym.generator import DIFFICULTIES, SUITES, generate_scenario
 from mca_gym.observation import ObservationLayout, fill_waypoint_observation
-from mca_gym.rendering import RenderingMixin
+from mca_gym.rendering import RenderConfig, RenderingMixin
 from mca_gym.scenario import Scenario, ScenarioSpec, load_scenario
 from mca_gym.sensors import Lidar
 from mca_gym.task import WaypointTask
@@ -86,6 +87,7 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         safety_margin: float = 0.5,
         n_substeps: int = 2,
         render_mode: str | None = None,
+        render_config: RenderConfig | Mapping[str, Any] | None = None,
     ) -> None:
         if difficulty not in DIFFICULTIES:
             raise ValueError(f"unknown difficulty {difficulty!r}; known: {list(DIFFICULTIES)}")
@@ -109,6 +111,7 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         self.n_substeps = int(n_substeps)
         self.control_period = CONTROL_PERIOD
         self.render_mode = render_mode
+        self.render_config = from_mapping(RenderConfig, render_config, "render_config")
         self._fixed_scenario = (
             None if scenario is None else load_scenario(scenario, self.vehicle_params.radius)
         )
