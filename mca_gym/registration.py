@@ -5,6 +5,8 @@ from __future__ import annotations
 import gymnasium as gym
 
 _ENTRY = "mca_gym.envs.waypoint:MCAWaypointEnv"
+_VECTOR_ENTRY = "mca_gym.batched.vector_env:MCAWaypointVectorEnv"
+"""The native batched core (``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``)."""
 
 #: id -> keyword arguments of every registered single-vehicle variant.
 WAYPOINT_VARIANTS: dict[str, dict] = {
@@ -19,4 +21,4 @@ def register_envs() -> None:
     """Register every mca_gym environment; calling it again changes nothing."""
     for env_id, kwargs in WAYPOINT_VARIANTS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=_ENTRY, kwargs=dict(kwargs))
+            gym.register(id=env_id, entry_point=_ENTRY, vector_entry_point=_VECTOR_ENTRY, kwargs=dict(kwargs))

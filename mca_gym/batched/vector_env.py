@@ -1,0 +1,361 @@
+"""MCAWaypointVectorEnv: N MCAWaypoint episodes in struct-of-arrays numpy, a Gymnasium VectorEnv.
+
+Description
+    The single-vehicle task of :class:`mca_gym.envs.waypoint.MCAWaypointEnv`, stepped for all N
+    episodes at once with no Python loop over episodes in ``step``: the same vehicle (eq. 6-7,
+    :mod:`mca_gym.batched.dynamics`), task (Algorithm 1, eq. 14, :mod:`mca_gym.batched.task`),
+    layouts (:func:`mca_gym.generator.generate_scenario`, same seed sets), flat observation,
+    reward terms, cost, termination and truncation. It exists for training throughput; the
+    pymunk env stays the canonical one (the leaderboard scores with it).
+
+    ``gym.make_vec("MCAWaypoint-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+    builds it for every registered MCAWaypoint id (plain ``gym.make_vec`` picks it too).
+
+What differs from the pymunk env
+    Contacts and clearance are analytic, against the exact ellipses and segments
+    (:mod:`mca_gym.batched.contacts`) instead of pymunk's 64-gons, so collision flags, the
+    clearance and the cost may differ inside the polygons' ~2 mm tolerance band. Only the flat
+    observation exists (``observation_format="flat"``). There is no rendering. Per-episode
+    info values are arrays with Gymnasium's ``_key`` masks; ``switch_error`` is an (N, 2) float
+    array where SyncVectorEnv would hold tuples.
+
+Autoreset
+    ``autoreset_mode`` (``metadata["autoreset_mode"]``) is Gymnasium's ``NEXT_STEP`` by default;
+    ``SAME_STEP`` (``final_obs`` / ``final_info`` in the info) and ``DISABLED`` (reset with
+    ``options={"reset_mask": mask}``) are supported too.
+
+Starting state
+    ``reset(seed=s)`` seeds episode i's generator with ``s + i``, as ``SyncVectorEnv`` seeds its
+    copies, and every later layout of episode i is drawn from ``seed_set`` with it exactly as
+    the single env draws. ``options={"layout_seed": seeds}`` (one int for all, or one per
+    episode) replays given layouts. ``layout_pool=P`` draws P layout seeds once per seeded
+    reset and samples episodes among them (layout generation costs 2-3 ms; a pool keeps
+    resets to array copies). Generated layouts are cached (``layout_cache_size``).
+
+Arguments
+    ``num_envs``, ``difficulty``, ``seed_set``, ``observation_format`` (``"flat"`` only),
+    ``vehicle``, ``sensors``, ``reward_weights``, ``safety_margin``, ``n_substeps``,
+    ``scenario`` (one fixed layout for every episode), ``autoreset_mode``, ``layout_pool``,
+    ``layout_cache_size``, ``render_mode`` (None only).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from mca_gym.batched import contacts, dynamics, task
+from mca_gym.batched.layout import LayoutArrays, LayoutCache, layout_arrays
+from mca_gym.batched.observe import observe
+from mca_gym.batched.reward import TERMS, reward_terms, weighted_sum
+from mca_gym.batched.state import BatchState, ObstacleGeometry
+from mca_gym.config import RewardWeights, SensorConfig, from_mapping
+from mca_gym.envs.waypoint import CONTROL_PERIOD
+from mca_gym.generator import DIFFICULTIES, SUITES
+from mca_gym.observation import ObservationLayout
+from mca_gym.scenario import ScenarioSpec, load_scenario
+from mca_gym.sensors import Lidar
+from mca_gym.vehicle import VehicleParams, action_to_command
+
+_RESET_OPTIONS = {"layout_seed", "reset_mask"}
+_BASE_KEYS = ("time", "pose", "speed", "steering", "waypoint_index", "target", "clearance", "collision", "is_success", "cost")
+
+
+class MCAWaypointVectorEnv(VectorEnv):
+    """N MCAWaypoint episodes in numpy arrays (see the module docstring)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        difficulty: str = "cluttered",
+        seed_set: str = "train",
+        observation_format: str = "flat",
+        vehicle: VehicleParams | Mapping[str, Any] | None = None,
+        sensors: SensorConfig | Mapping[str, Any] | None = None,
+        reward_weights: RewardWeights | Mapping[str, Any] | None = None,
+        safety_margin: float = 0.5,
+        n_substeps: int = 2,
+        scenario: ScenarioSpec | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        layout_pool: int | None = None,
+        layout_cache_size: int = 4096,
+        render_mode: str | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if difficulty not in DIFFICULTIES:
+            raise ValueError(f"unknown difficulty {difficulty!r}; known: {list(DIFFICULTIES)}")
+        if seed_set not in SUITES:
+            raise ValueError(f"unknown seed_set {seed_set!r}; known: {sorted(SUITES)}")
+        if observation_format != "flat":
+            raise ValueError(f"observation_format must be 'flat' for the native vector env, got {observation_format!r}")
+        if render_mode is not None:
+            raise ValueError(f"the native vector env does not render: render_mode must be None, got {render_mode!r}")
+        if not (math.isfinite(safety_margin) and safety_margin >= 0.0):
+            raise ValueError(f"safety_margin must be >= 0, got {safety_margin!r}")
+        if int(n_substeps) != n_substeps or n_substeps < 1:
+            raise ValueError(f"n_substeps must be a positive integer, got {n_substeps!r}")
+        if layout_pool is not None and (isinstance(layout_pool, bool) or int(layout_pool) != layout_pool or layout_pool < 1):
+            raise ValueError(f"layout_pool must be a positive integer or None, got {layout_pool!r}")
+        try:
+            mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else AutoresetMode(autoreset_mode)
+        except ValueError as exc:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from exc
+        self.num_envs = int(num_envs)
+        self.difficulty = difficulty
+        self.seed_set = seed_set
+        self.observation_format = observation_format
+        self.vehicle_params = from_mapping(VehicleParams, vehicle, "vehicle")
+        self.sensor_config = from_mapping(SensorConfig, sensors, "sensors")
+        self.reward_weights = from_mapping(RewardWeights, reward_weights, "reward_weights")
+        self.safety_margin = float(safety_margin)
+        self.n_substeps = int(n_substeps)
+        self.control_period = CONTROL_PERIOD
+        self.autoreset_mode = mode
+        self.metadata = dict(self.metadata, autoreset_mode=mode)
+        self.render_mode = None
+        self.layout_pool = None if layout_pool is None else int(layout_pool)
+        self._cache = LayoutCache(difficulty, self.vehicle_params, CONTROL_PERIOD, layout_cache_size)
+        self._fixed: LayoutArrays | None = None
+        if scenario is not None:
+            self._fixed = layout_arrays(load_scenario(scenario, self.vehicle_params.radius), CONTROL_PERIOD)
+        self.relative_angles = Lidar(self.sensor_config.n_rays, self.sensor_config.max_range).relative_angles
+        self.observation_layout = ObservationLayout(
+            n_rays=self.sensor_config.n_rays,
+            n_obstacles=self.sensor_config.n_obstacles,
+            v_max=self.vehicle_params.v_max,
+            gamma_max=self.vehicle_params.gamma_max,
+            max_range=self.sensor_config.max_range,
+        )
+        self._obs_low, self._obs_high = self.observation_layout.clip_low_high()
+        self.single_observation_space = self.observation_layout.flat_space()
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.state = BatchState(self.num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._pool: list[int] = []
+        self._obs = np.zeros((self.num_envs, self.observation_layout.size), dtype=np.float32)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+        self._any_moving = False
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Start episodes; ``options``: ``layout_seed`` (int or one per env), ``reset_mask`` (bool array)."""
+        options = dict(options or {})
+        unknown = set(options) - _RESET_OPTIONS
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: {sorted(_RESET_OPTIONS)}")
+        seeds = self._per_env_seeds(seed)
+        mask = self._reset_mask(options.get("reset_mask"))
+        layout_seeds = self._layout_seeds(options.get("layout_seed"))
+        if isinstance(seed, int):
+            super().reset(seed=seed)
+            if self.layout_pool:
+                self._pool = []
+        rows = np.flatnonzero(mask)
+        for i in rows:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+        self._load(rows, None if layout_seeds is None else layout_seeds[rows])
+        self._autoreset[rows] = False
+        self._started = True
+        clearance, self._obs[rows] = self._sense(rows)
+        info = self._masked(self._base_info(rows, clearance), rows)
+        return self._obs.copy(), info
+
+    def _per_env_seeds(self, seed) -> list[int | None]:
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"reset seed must be an int, None or a list of num_envs={self.num_envs} seeds, got {len(seeds)}")
+        return seeds
+
+    def _reset_mask(self, mask) -> np.ndarray:
+        if mask is None:
+            return np.ones(self.num_envs, dtype=bool)
+        mask = np.asarray(mask)
+        if mask.dtype != np.bool_ or mask.shape != (self.num_envs,) or not mask.any():
+            raise ValueError(f"reset option reset_mask must be a bool array of shape ({self.num_envs},) with a True, got {mask!r}")
+        return mask
+
+    def _layout_seeds(self, value) -> np.ndarray | None:
+        if value is None:
+            return None
+        arr = np.asarray(value)
+        if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer) or np.any(arr < 0) or arr.ndim > 1 or (
+            arr.ndim == 1 and arr.shape != (self.num_envs,)
+        ):
+            raise ValueError(
+                f"reset option layout_seed must be a non-negative integer or {self.num_envs} of them, got {value!r}"
+            )
+        return np.broadcast_to(arr, (self.num_envs,)).astype(np.int64)
+
+    def _draw_layout(self, i: int) -> LayoutArrays:
+        """Episode ``i``'s next layout, drawn with its generator like MCAWaypointEnv.reset."""
+        if self._fixed is not None:
+            return self._fixed
+        suite = SUITES[self.seed_set]
+        if self.layout_pool:
+            if not self._pool:
+                self._pool = [suite[int(self.np_random.integers(len(suite)))] for _ in range(self.layout_pool)]
+            return self._cache.get(self._pool[int(self._rngs[i].integers(len(self._pool)))])
+        return self._cache.get(suite[int(self._rngs[i].integers(len(suite)))])
+
+    def _load(self, rows: np.ndarray, layout_seeds: np.ndarray | None) -> None:
+        for k, i in enumerate(rows):
+            layout = self._draw_layout(i) if layout_seeds is None else self._cache.get(int(layout_seeds[k]))
+            self.state.load(i, layout)
+            self._any_moving = self._any_moving or bool(np.any(layout.obstacles[:, 5:7] != 0.0))
+
+    # ------------------------------------------------------------------- step
+    def step(self, actions):
+        """Advance every episode one control period T_s (autoresetting as ``autoreset_mode`` says)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = self._validate_actions(actions)
+        p, st, n = self.vehicle_params, self.state, self.num_envs
+        resetting = self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
+        v_before, gamma_before = st.v, st.gamma
+        d_before = task.target_distance(st)
+        v_cmd, gamma_cmd = action_to_command(a[:, 0], a[:, 1], p)
+        dynamics.advance(st, v_cmd, gamma_cmd, p, CONTROL_PERIOD, self.n_substeps)
+        if self._any_moving:
+            st.cx += st.vx * CONTROL_PERIOD
+            st.cy += st.vy * CONTROL_PERIOD
+        st.elapsed += 1
+        d_after = task.target_distance(st)
+        sw = task.update(st)
+        if resetting.any():
+            self._load(np.flatnonzero(resetting), None)
+        clearance, obs = self._sense(slice(None))
+        collision = clearance < 0.0
+        terms = reward_terms(d_before, d_after, sw.switched, sw.success, collision, st.v - v_before, st.gamma - gamma_before, p, CONTROL_PERIOD)
+        stepped = ~resetting
+        reward = np.where(stepped, weighted_sum(terms, self.reward_weights), 0.0)
+        terminated = stepped & (sw.success | collision)
+        truncated = stepped & ~terminated & (st.elapsed >= st.max_steps)
+        cost = np.where(stepped & (collision | (clearance < self.safety_margin)), 1.0, 0.0)
+        info = self._base_info(slice(None), clearance)
+        info["collision"] = collision & stepped
+        info["is_success"] = sw.success & stepped
+        info["cost"] = cost
+        info = self._masked(info, slice(None))
+        if stepped.any():
+            info["reward_terms"] = self._masked(terms, stepped)
+            info["_reward_terms"] = stepped.copy()
+        switched = sw.switched & stepped
+        if switched.any():
+            info["switch_error"] = np.where(switched[:, None], np.stack([sw.distance, sw.heading_error], axis=1), 0.0)
+            info["_switch_error"] = switched.copy()
+            info["switch_inside"] = sw.inside & switched
+            info["_switch_inside"] = switched.copy()
+        self._obs = obs
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            info = self._reset_same_step(info, np.flatnonzero(done))
+            done_out = done
+        else:
+            done_out = done
+        self._autoreset = done_out.copy()
+        return self._obs.copy(), reward, terminated, truncated, info
+
+    def _validate_actions(self, actions) -> np.ndarray:
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"actions must be numeric with shape ({self.num_envs}, 2)") from exc
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2) = (num_envs, (speed, steering)), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite")
+        return np.clip(a, -1.0, 1.0)
+
+    def _reset_same_step(self, info: dict[str, Any], rows: np.ndarray) -> dict[str, Any]:
+        """SAME_STEP: keep the final observation and info of ``rows``, then reset them."""
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in rows:
+            final_obs[i] = self._obs[i].copy()
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[rows] = True
+        info["final_info"] = _restrict(info, mask)
+        info["_final_info"] = mask
+        info["final_obs"] = final_obs
+        info["_final_obs"] = mask.copy()
+        self._load(rows, None)
+        clearance, self._obs[rows] = self._sense(rows)
+        fresh = self._base_info(rows, clearance)
+        for key in _BASE_KEYS:
+            info[key] = info[key].copy()
+            info[key][rows] = fresh[key]
+        for key in ("reward_terms", "switch_error", "switch_inside"):
+            if f"_{key}" in info:
+                info[f"_{key}"] = info[f"_{key}"] & ~mask
+        return info
+
+    # -------------------------------------------------------------- builders
+    def _sense(self, rows) -> tuple[np.ndarray, np.ndarray]:
+        """(clearance, flat observation) of the episodes ``rows``, from one geometry pass."""
+        geo = ObstacleGeometry(self.state, rows)
+        clearance = contacts.clearance(self.state, self.vehicle_params.radius, geo)
+        obs = observe(self.state, geo, self.observation_layout, self.relative_angles, self._obs_low, self._obs_high)
+        return clearance, obs
+
+    def _base_info(self, rows, clearance: np.ndarray) -> dict[str, np.ndarray]:
+        st = self.state
+        x, y, theta, wp = st.x[rows], st.y[rows], st.theta[rows], st.wp[rows]
+        r = np.arange(len(x))
+        n = len(x)
+        return {
+            "time": st.time[rows].copy(),
+            "pose": np.stack([x, y, theta], axis=1),
+            "speed": st.v[rows].copy(),
+            "steering": st.gamma[rows].copy(),
+            "waypoint_index": wp.copy(),
+            "target": np.stack([st.tx[rows][r, wp], st.ty[rows][r, wp], st.tth[rows][r, wp], st.tv[rows][r, wp]], axis=1),
+            "clearance": np.asarray(clearance, dtype=float),
+            "collision": np.zeros(n, dtype=bool),
+            "is_success": np.zeros(n, dtype=bool),
+            "cost": np.zeros(n),
+        }
+
+    def _masked(self, values: dict[str, np.ndarray], rows) -> dict[str, Any]:
+        """Full-size info arrays with their ``_key`` masks from the values of ``rows``."""
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[rows] = True
+        full_rows = isinstance(rows, slice) or (rows.dtype == np.bool_ and rows.all()) or (rows.dtype != np.bool_ and len(rows) == self.num_envs)
+        out: dict[str, Any] = {}
+        for key, value in values.items():
+            if full_rows or (rows.dtype == np.bool_):
+                arr = value
+            else:
+                arr = np.zeros((self.num_envs,) + value.shape[1:], dtype=value.dtype)
+                arr[rows] = value
+            out[key] = arr
+            out[f"_{key}"] = mask.copy()
+        return out
+
+
+def _restrict(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
+    """A copy of a vector info dict whose masks are and-ed with ``mask``."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if isinstance(value, dict):
+            out[key] = _restrict(value, mask)
+        elif key.startswith("_"):
+            out[key] = value & mask
+        else:
+            out[key] = value.copy() if isinstance(value, np.ndarray) else value
+    return out
