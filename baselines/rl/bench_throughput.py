@@ -94,7 +94,7 @@ def main(argv=None) -> None:
     parser.add_argument("--env", default="MCAWaypoint-v0")
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--timesteps", type=int, default=49_152)
-    parser.add_argument("--vec-env", default="dummy", choices=["dummy", "subproc"])
+    parser.add_argument("--vec-env", "--vec", default="dummy", choices=list(envs_mod.VEC_ENVS))
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
     parser.add_argument("--profile", type=int, default=0, metavar="N", help="also print cProfile's top N functions (slower)")

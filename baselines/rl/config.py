@@ -68,7 +68,7 @@ class TrainArgs:
     tensorboard: bool = False
     """Also write TensorBoard logs beside the CSV logs, RUN/logs/segment_K/ (skipped with a warning when tensorboard is not installed)."""
     vec_env: str = "dummy"
-    """Vectorization: dummy (one process, the default; best for small n_envs of a cheap env) or subproc (one process per copy)."""
+    """Vectorization: dummy (one process, the default; best for small n_envs of a cheap env), subproc (one process per copy) or native (the MCAWaypoint ids' batched core, mca_gym.batched; also --vec native)."""
     hyperparams_file: str | None = None
     """A YAML file to read instead of the shipped hyperparams/ALGO.yml."""
     hyperparams: list[str] = field(default_factory=list)

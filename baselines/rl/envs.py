@@ -30,6 +30,9 @@ from mca_gym.generator import suite_seeds
 PARALLEL_ENVS: dict[str, Any] = {"formation_v0": "mca_gym.envs.formation_v0:parallel_env"}
 """PettingZoo env ids -> ``"module:function"`` of their ``parallel_env(**kwargs)`` (or the function itself)."""
 
+VEC_ENVS = ("dummy", "subproc", "native")
+"""Vectorizations: SB3's DummyVecEnv or SubprocVecEnv of env copies, or the native batched core."""
+
 TRAIN_SEED_SET = "train"
 EVAL_SEED_SET = "validation"
 
@@ -158,11 +161,18 @@ def make_vec_env(
     monitor_dir: str | None = None,
     layout_seeds: list[int] | None = None,
 ):
-    """An SB3 VecEnv of ``n_envs`` copies (copy i seeded ``seed + i`` at its first reset)."""
+    """An SB3 VecEnv of ``n_envs`` copies (copy i seeded ``seed + i`` at its first reset).
+
+    ``vec_env="native"`` steps all copies in the batched core instead (:func:`make_native_vec_env`).
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    if vec_env not in ("dummy", "subproc"):
-        raise ConfigError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+    if vec_env not in VEC_ENVS:
+        raise ConfigError(f"vec_env must be one of {list(VEC_ENVS)}, got {vec_env!r}")
+    if vec_env == "native":
+        if layout_seeds:
+            raise ConfigError("vec_env 'native' draws its layouts from the seed set; evaluate on the pymunk env (dummy)")
+        return make_native_vec_env(env_id, n_envs, seed, seed_set, env_kwargs, monitor_dir)
     if is_parallel_env(env_id):
         return make_parallel_vec_env(env_id, n_envs, seed, seed_set, env_kwargs, vec_env)
     if monitor_dir is not None:
@@ -178,6 +188,47 @@ def make_vec_env(
         for i in range(n_envs)
     ]
     venv = SubprocVecEnv(thunks, start_method="spawn") if vec_env == "subproc" else DummyVecEnv(thunks)
+    venv.seed(seed)
+    return venv
+
+
+def has_native_vector_env(env_id: str) -> bool:
+    """True for the Gymnasium ids registered with a ``vector_entry_point`` (the MCAWaypoint family)."""
+    spec = gym.registry.get(env_id)
+    return spec is not None and spec.vector_entry_point is not None
+
+
+def make_native_vec_env(
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    seed_set: str = TRAIN_SEED_SET,
+    env_kwargs: Mapping[str, Any] | None = None,
+    monitor_dir: str | None = None,
+):
+    """``n_envs`` episodes in the native vector env, as an SB3 VecEnv (episode i seeded ``seed + i``).
+
+    Stack: ``gym.make_vec(env_id, n_envs, vectorization_mode="vector_entry_point",
+    autoreset_mode=SAME_STEP, seed_set=..., **env_kwargs)`` -> :class:`GymnasiumVectorAdapter`, which
+    keeps the episode statistics (return, length, ``is_success``; to ``monitor_dir``/``<seed_set>_native.monitor.csv``).
+    The same layouts are drawn as by the DummyVecEnv of the pymunk env with the same seed.
+    """
+    from gymnasium.vector import AutoresetMode
+
+    from baselines.rl.sb3_vector import GymnasiumVectorAdapter
+
+    check_training_seed_set(seed_set)
+    if not has_native_vector_env(env_id):
+        native = sorted(i for i in gym.registry if has_native_vector_env(i))
+        raise ConfigError(f"--vec native needs an env with a native vector env {native}, got {env_id!r}")
+    kwargs = env_kwargs_for(env_id, seed_set, env_kwargs)
+    kwargs["autoreset_mode"] = AutoresetMode.SAME_STEP
+    vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs)
+    filename = None
+    if monitor_dir is not None:
+        os.makedirs(monitor_dir, exist_ok=True)
+        filename = str(Path(monitor_dir) / f"{seed_set}_native")
+    venv = GymnasiumVectorAdapter(vec, monitor_file=filename, info_keywords=("is_success",))
     venv.seed(seed)
     return venv
 

@@ -62,8 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
         kwargs: dict[str, Any] = {"dest": f.name, "default": default, "help": helps.get(f.name, "")}
         if f.name == "algo":
             kwargs["choices"] = list(cfg.ALGO_NAMES)
+        flags = [flag]
         if f.name == "vec_env":
-            kwargs["choices"] = ["dummy", "subproc"]
+            kwargs["choices"] = ["dummy", "subproc", "native"]
+            flags.append("--vec")
         if f.type in ("bool", bool):
             if default:
                 kwargs["action"] = argparse.BooleanOptionalAction
@@ -76,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
             kwargs["type"] = int
         else:
             kwargs["type"] = str
-        parser.add_argument(flag, **kwargs)
+        parser.add_argument(*flags, **kwargs)
     return parser
 
 
@@ -136,8 +138,12 @@ def _check_args(args: TrainArgs) -> None:
 
     cfg.algo_class(args.algo)
     check_env_id(args.env)
-    if args.vec_env not in ("dummy", "subproc"):
-        raise cfg.ConfigError(f"--vec-env must be dummy or subproc, got {args.vec_env!r}")
+    if args.vec_env not in ("dummy", "subproc", "native"):
+        raise cfg.ConfigError(f"--vec-env must be dummy, subproc or native, got {args.vec_env!r}")
+    from baselines.rl.envs import has_native_vector_env
+
+    if args.vec_env == "native" and not has_native_vector_env(args.env):
+        raise cfg.ConfigError(f"--vec native: {args.env} has no native vector env (the MCAWaypoint ids have)")
     for name in ("timesteps", "n_envs"):
         value = getattr(args, name)
         if value is not None and value < 1:
