@@ -1,7 +1,8 @@
 """Ray: the leaderboard's Ray backend against the process backend, and RLlib training.
 
-Skipped where Ray is not installed (it comes with ``mca-gym[ray]``, which ``.[dev]`` includes,
-so CI runs them). One local Ray instance (2 CPUs) serves the whole module.
+Skipped where Ray is not installed: it is the optional ``ray`` extra, outside ``.[dev]``.
+``.ci/run`` installs it after the main test run and runs this file. One local Ray instance
+(2 CPUs) serves the whole module.
 """
 
 from __future__ import annotations
@@ -11,8 +12,9 @@ import math
 
 import pytest
 
-ray = pytest.importorskip("ray")
-pytest.importorskip("ray.rllib")
+RAY_ABSENT = "Ray/RLlib are the optional 'ray' extra (pip install -e '.[ray]'); .ci/run installs it and runs this file"
+ray = pytest.importorskip("ray", reason=RAY_ABSENT)
+pytest.importorskip("ray.rllib", reason=RAY_ABSENT)
 
 from baselines.rl import train_rllib  # noqa: E402
 from baselines.rl.config import ConfigError, load_hyperparams  # noqa: E402
