@@ -350,6 +350,9 @@ def train(args: TrainArgs) -> Path:
 
     # ------------------------------------------------------------------ learn
     remaining = total - done_before
+    planned = planned_timesteps(model, done_before, total)
+    if remaining > 0 and planned != total:
+        print(f"note: {timesteps_note(model, total, planned)}", file=sys.stderr)
     status = "finished"
     previous_handler = None
     if remaining > 0:
@@ -386,6 +389,45 @@ def train(args: TrainArgs) -> Path:
     if status == "interrupted":
         raise KeyboardInterrupt
     return run_dir
+
+
+def collection_chunk(model: Any) -> int | None:
+    """Env steps SB3 collects between two checks of the step budget, or None when not fixed.
+
+    On-policy (PPO): one rollout, ``n_steps * n_envs``. Off-policy (SAC, TD3): one round of
+    ``train_freq`` steps of every env, ``train_freq * n_envs`` (None for a frequency in episodes).
+    """
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    from stable_baselines3.common.type_aliases import TrainFrequencyUnit
+
+    if isinstance(model, OnPolicyAlgorithm):
+        return int(model.n_steps) * int(model.n_envs)
+    freq = getattr(model, "train_freq", None)
+    if freq is None or freq.unit != TrainFrequencyUnit.STEP:
+        return None
+    return int(freq.frequency) * int(model.n_envs)
+
+
+def planned_timesteps(model: Any, start: int, total: int) -> int:
+    """The step count SB3 will stop at when asked for ``total`` from ``start``: it finishes
+    every collection chunk it begins, so ``total`` rounds up to ``start`` plus whole chunks."""
+    chunk = collection_chunk(model)
+    if chunk is None or total <= start:
+        return total
+    return start + -(-(total - start) // chunk) * chunk
+
+
+def timesteps_note(model: Any, total: int, planned: int) -> str:
+    """One line saying that ``--timesteps total`` trains ``planned`` steps, and why."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    chunk = collection_chunk(model)
+    if isinstance(model, OnPolicyAlgorithm):
+        unit = f"rollouts of {chunk} steps (n_steps {model.n_steps} x n_envs {model.n_envs})"
+    else:
+        unit = f"rounds of {chunk} steps (train_freq {model.train_freq.frequency} x n_envs {model.n_envs})"
+    name = type(model).__name__
+    return f"--timesteps {total} trains {planned} steps: {name} collects whole {unit}; ask for a multiple of {chunk} to get exactly that"
 
 
 def _in_main_thread() -> bool:

@@ -353,18 +353,29 @@ def train(args: RLlibArgs) -> Path:
     return run_dir
 
 
+class _DefaultsOnceFormatter(argparse.HelpFormatter):
+    """Appends "(default: X)" to an option's help only where it tells something: the option
+    takes a value, its default is not None, and the help does not already state it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.nargs == 0 or action.default is None or action.default is argparse.SUPPRESS or "default" in text:
+            return text
+        return text + " (default: %(default)s)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser."""
     d = RLlibArgs()
     p = argparse.ArgumentParser(
         prog="python -m baselines.rl.train_rllib",
         description="Train PPO with RLlib (new API stack) on an mca_gym env, on a local Ray or an existing cluster.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_DefaultsOnceFormatter,
     )
     p.add_argument("--env", default=d.env, help="formation_v0 (shared-parameter followers) or a Gymnasium id such as MCAWaypoint-v0")
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the run (RLlib's debugging seed); part of the run name")
     p.add_argument("--timesteps", type=int, default=d.timesteps, help="env steps to reach (default: ppo.yml's n_timesteps)")
-    p.add_argument("--iterations", type=int, default=d.iterations, help="stop after this many training iterations of this invocation")
+    p.add_argument("--iterations", type=int, default=d.iterations, help="stop after this many training iterations of this invocation (default: when --timesteps is reached)")
     p.add_argument("--address", default=d.address, help="Ray cluster address (auto, ray://host:10001); default: start a local Ray")
     p.add_argument("--num-cpus", type=int, default=d.num_cpus, help="CPUs of the local Ray (default: all)")
     p.add_argument("--num-env-runners", type=int, default=d.num_env_runners, help="sampling actors (0: sample in the driver)")
@@ -376,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=d.out, help="folder under which the run folder is created")
     p.add_argument("--run-name", default=d.run_name, help="run folder name (default: ENV__rllib_ppo__sSEED)")
     p.add_argument("--resume", action="store_true", help="continue the run from its checkpoint")
-    p.add_argument("--no-progress-bar", dest="progress_bar", action="store_false", help="no progress bar")
+    p.add_argument("--no-progress-bar", dest="progress_bar", action="store_false", help="hide the progress bar (shown by default)")
     return p
 
 
