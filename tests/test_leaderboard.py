@@ -440,8 +440,10 @@ def test_spec_parsing(tmp_path):
     assert parse_spec("pkg.mod:make.fn", REF).kind == "factory"
     ckpt = tmp_path / "rl_model_500_steps.zip"
     ckpt.write_bytes(b"zip")
-    spec = parse_spec(f"sb3:ppo:{tmp_path / 'rl_model_500_steps'}", REF)  # .zip added, algo case-folded
-    assert spec.text.startswith("sb3:PPO:") and not os.path.isabs(spec.path) and spec.path.endswith(".zip")
+    spec = parse_spec(f"sb3:ppo:{tmp_path / 'rl_model_500_steps'}", REF, tmp_path)  # .zip added, algo case-folded
+    assert spec.text == "sb3:PPO:rl_model_500_steps.zip" and spec.path == "rl_model_500_steps.zip"
+    with pytest.raises(LeaderboardError, match="outside"):  # no ../ paths: a checkpoint lies under the root
+        parse_spec(f"sb3:ppo:{ckpt}", REF, tmp_path / "elsewhere")
     assert vecnormalize_path(ckpt) is None
     (tmp_path / "vecnormalize.pkl").write_bytes(b"")
     assert vecnormalize_path(ckpt).name == "vecnormalize.pkl"
@@ -492,9 +494,9 @@ def test_sb3_checkpoint_with_vecnormalize(tmp_path):
                        progress=False, training={"algorithm": "PPO", "total_timesteps": 0, "seed": 0})
     ck = e["runs"][0]["checkpoint"]
     assert e["env"]["observation_format"] == "flat" and ck["algorithm"] == "PPO" and len(ck["sha256"]) == 64
-    assert not os.path.isabs(ck["path"]) and ck["vecnormalize"]["path"].endswith("run/vecnormalize.pkl")
+    assert ck["path"] == "run/model.zip" and ck["vecnormalize"]["path"] == "run/vecnormalize.pkl"  # under <out>/..
     assert not any(os.path.isabs(v) for v in strings(json.loads(path.read_text())))
-    source = policy_source(parse_spec(f"sb3:PPO:{run / 'model.zip'}", REF))
+    source = policy_source(parse_spec(f"sb3:PPO:{run / 'model.zip'}", REF, tmp_path))
     obs = venv.get_original_obs()[0]
     policy = source.build(None)
     expected, _ = model.predict(venv.normalize_obs(obs), deterministic=True)

@@ -2,17 +2,23 @@
 
 Subcommands: ``evaluate``, ``render``, ``verify``, ``aggregate`` (see ``--help`` of each).
 User errors end with one line on stderr and exit status 2; a ``verify`` that finds a
-difference exits with 1.
+difference exits with 1. Ctrl-C exits with 130 and SIGTERM with 143, both after stopping the
+worker processes and writing nothing.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 
-from mca_gym.leaderboard.errors import LeaderboardError
+from mca_gym.leaderboard.errors import LeaderboardError, Terminated
+from mca_gym.leaderboard.evaluation import DEFAULT_OUT
 
 PROG = "mca-leaderboard"
 
@@ -43,8 +49,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=None, metavar="N", help="play the first N seeds of the suite (default: all)")
     ev.add_argument("--workers", type=int, default=None, metavar="W", help="worker processes (default: min(cpu count, 2))")
     _add_backend_flags(ev)
-    ev.add_argument("--out", default="leaderboards", metavar="DIR", help="leaderboard folder (default: ./leaderboards)")
+    ev.add_argument(
+        "--out", default=DEFAULT_OUT, metavar="DIR",
+        help=f"leaderboard folder (default: ./{DEFAULT_OUT}, ignored by git; the shipped entries are in ./leaderboards)",
+    )
     ev.add_argument("--name", default=None, help="entry name (default: derived from the spec)")
+    ev.add_argument(
+        "--force", action="store_true",
+        help="replace an entry of another evaluation (policy, checkpoint, suite or seeds) at the destination",
+    )
     ev.add_argument(
         "--training-info", default=None, metavar="JSON_FILE",
         help="training details to store: a JSON object (algorithm, total_timesteps, seed, wall_time_s...) or a list, one per run",
@@ -64,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     ag = sub.add_parser("aggregate", help="combine entries of one method (one per training seed) into one with R runs")
     ag.add_argument("entries", nargs="+", metavar="ENTRY", help="entry JSON files, same env and seeds")
     ag.add_argument("--name", required=True, help="name of the combined entry")
-    ag.add_argument("--out", default="leaderboards", metavar="DIR", help="leaderboard folder (default: ./leaderboards)")
+    ag.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"leaderboard folder (default: ./{DEFAULT_OUT})")
     return parser
 
 
@@ -79,10 +92,36 @@ def _add_backend_flags(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _display(path: Path) -> str:
+    """``path`` relative to the current folder when it lies below it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def _shipped_counterpart(env_id: str, destination: Path) -> tuple[Path, dict | None] | None:
+    """(path, content) of the shipped entry named like ``destination``, read now (before it may be replaced)."""
+    from mca_gym.leaderboard.paths import shipped_leaderboards
+
+    folder = shipped_leaderboards()
+    if folder is None:
+        return None
+    shipped = folder / destination.parent.name / destination.name
+    if not shipped.is_file():
+        return None
+    try:
+        return shipped, json.loads(shipped.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return shipped, None
+
+
 def _evaluate(args: argparse.Namespace) -> int:
-    from mca_gym.leaderboard.evaluation import evaluate, load_training_info
+    from mca_gym.leaderboard.evaluation import entry_destination, evaluate, load_training_info
+    from mca_gym.leaderboard.verify import compare_entries
 
     training = None if args.training_info is None else load_training_info(args.training_info)
+    shipped = _shipped_counterpart(args.env, entry_destination(args.env, args.policy, args.out, args.name))
     path, entry = evaluate(
         args.env,
         args.policy,
@@ -95,6 +134,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         backend=args.backend,
         ray_address=args.ray_address,
+        force=args.force,
     )
     agg, ev = entry["aggregates"], entry["evaluation"]
     sr, cr = agg["success"]["mean"], agg["collision"]["mean"]
@@ -103,18 +143,36 @@ def _evaluate(args: argparse.Namespace) -> int:
         f"success rate {sr:.3f}, collision rate {cr:.3f}, {ev['wall_time_s']:.1f} s "
         + (f"with {ev['workers']} worker(s)" if args.backend == "process" else "on Ray")
     )
+    if shipped is None:
+        print(f"no shipped entry leaderboards/{path.parent.name}/{path.name} to compare with")
+        return 0
+    shipped_path, shipped_entry = shipped
+    replaced = shipped_path.resolve() == path.resolve()
+    label = f"{'the entry it replaced, ' if replaced else ''}the shipped entry {_display(shipped_path)}"
+    if shipped_entry is None:
+        print(f"not compared with {label}: it is not readable JSON")
+        return 0
+    for line in compare_entries(entry, shipped_entry, label):
+        print(line)
     return 0
 
 
 def _render(args: argparse.Namespace) -> int:
     from mca_gym.leaderboard.render import render
 
-    print(f"wrote {render(args.out)}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise LeaderboardError(f"--out {out} is not a folder")
+    try:
+        readme = render(out)
+    except OSError as exc:
+        raise LeaderboardError(f"cannot write the tables under {out}: {exc.strerror or exc}") from None
+    print(f"wrote {readme}")
     return 0
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from mca_gym.leaderboard.verify import verify_entry
+    from mca_gym.leaderboard.verify import seed_ranges, verify_entry
 
     report = verify_entry(
         args.entry, episodes=args.episodes, workers=args.workers, progress=not args.no_progress,
@@ -122,11 +180,33 @@ def _verify(args: argparse.Namespace) -> int:
     )
     for note in report.notes:
         print(f"note: {note}", file=sys.stderr)
+    if not report.replayable:
+        print(
+            f"verify failed for {report.entry}: the entry is inconsistent ({len(report.differences)} problem(s)); "
+            "no episode was replayed",
+            file=sys.stderr,
+        )
+        for line in report.differences[:50]:
+            print(f"  {line}", file=sys.stderr)
+        return 1
     what = f"{report.runs} run(s) x {report.episodes} episode(s)"
+    replayed = f"replayed seeds {seed_ranges(report.replayed)}"
+    if report.sampled:
+        rest = report.total_episodes - report.episodes
+        scope = (
+            f"{replayed} (the first {report.episodes} of {report.total_episodes} per run); the other {rest} episode(s) "
+            "per run were NOT replayed, only checked for consistency (suite seeds, one episode per run and seed, "
+            "aggregates recomputed from the stored metrics)"
+        )
+    else:
+        scope = f"{replayed}: every episode of the entry"
     if report.ok:
-        print(f"verified {report.entry}: all {report.numbers} numbers of {what} reproduce exactly")
+        print(f"verified {report.entry}: all {report.numbers} numbers of {what} reproduce exactly; "
+              "the entry is consistent with its suite, env, policy and aggregates")
+        print(scope)
         return 0
     print(f"verify failed for {report.entry}: {len(report.differences)} of {report.numbers} numbers differ ({what})", file=sys.stderr)
+    print(scope, file=sys.stderr)
     for line in report.differences[:50]:
         print(f"  {line}", file=sys.stderr)
     if len(report.differences) > 50:
@@ -151,6 +231,24 @@ def _aggregate(args: argparse.Namespace) -> int:
 _COMMANDS = {"evaluate": _evaluate, "render": _render, "verify": _verify, "aggregate": _aggregate}
 
 
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """While inside, SIGTERM raises :class:`Terminated` (main thread only; elsewhere a no-op)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 ok, 1 verify mismatch, 2 user error)."""
     parser = build_parser()
@@ -161,10 +259,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if os.getcwd() not in sys.path:  # so that module:factory finds modules of the working folder
         sys.path.append(os.getcwd())
     try:
-        return _COMMANDS[args.command](args)
+        with _sigterm_raises():
+            return _COMMANDS[args.command](args)
     except LeaderboardError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"{PROG}: terminated (SIGTERM); nothing written", file=sys.stderr)
+        return 143

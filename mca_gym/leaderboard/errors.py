@@ -14,3 +14,10 @@ class LeaderboardError(Exception):
 
 class PolicyError(LeaderboardError):
     """The policy failed while playing: bad action, exception in ``predict`` or its factory."""
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: the command line stops its workers, writes nothing and exits with 143.
+
+    A BaseException, like KeyboardInterrupt, so that no ``except Exception`` swallows it.
+    """

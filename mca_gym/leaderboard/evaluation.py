@@ -15,6 +15,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -35,7 +36,7 @@ from mca_gym.leaderboard.entry import (
 )
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.parallel import Task, check_backend, default_workers, run_tasks
-from mca_gym.leaderboard.paths import resolve_portable, scrub_paths
+from mca_gym.leaderboard.paths import leaderboard_root, resolve_portable, scrub_paths
 from mca_gym.leaderboard.runners import EpisodeResult, runner_for
 from mca_gym.leaderboard.specs import PolicySpec, parse_spec, policy_source
 
@@ -43,6 +44,9 @@ from mca_gym.leaderboard.specs import PolicySpec, parse_spec, policy_source
 TRAJECTORY_EPISODES = 3
 #: Largest suite evaluated in full without --episodes.
 MAX_FULL_SUITE = 10_000
+#: Where ``evaluate`` writes by default: an ignored folder, so that a run leaves a checkout
+#: clean; the shipped entries live in ``leaderboards/`` and are written there only on request.
+DEFAULT_OUT = "runs/leaderboard"
 
 
 def select_seeds(suite: str, episodes: int | None = None) -> list[int]:
@@ -79,7 +83,7 @@ def load_training_info(path: str | os.PathLike[str]) -> Any:
         raise LeaderboardError(f"cannot read training info {path}: {exc}") from None
 
 
-def _training_per_run(training: Any, num_runs: int) -> list[dict[str, Any] | None]:
+def _training_per_run(training: Any, num_runs: int, root: Path) -> list[dict[str, Any] | None]:
     if training is None:
         return [None] * num_runs
     if isinstance(training, Mapping):
@@ -95,7 +99,7 @@ def _training_per_run(training: Any, num_runs: int) -> list[dict[str, Any] | Non
         json.dumps(items, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise LeaderboardError(f"training info is not plain JSON: {exc}") from None
-    return [None if t is None else scrub_paths(dict(t)) for t in items]  # type: ignore[misc]
+    return [None if t is None else scrub_paths(dict(t), root) for t in items]  # type: ignore[misc]
 
 
 def default_name(specs: Sequence[PolicySpec]) -> str:
@@ -111,13 +115,73 @@ def default_name(specs: Sequence[PolicySpec]) -> str:
     return base if len(specs) == 1 else f"{base}-{len(specs)}runs"
 
 
-def parse_stored_spec(text: str, reference: str) -> PolicySpec:
-    """Parse a spec as stored in an entry (checkpoint paths relative to the repository root)."""
+def parse_stored_spec(text: str, reference: str, root: str | os.PathLike[str]) -> PolicySpec:
+    """Parse a spec as stored in an entry whose root is ``root`` (checkpoint paths relative to it)."""
     if text.startswith("sb3:"):
         parts = text.split(":", 2)
         if len(parts) == 3:
-            text = f"sb3:{parts[1]}:{resolve_portable(parts[2])}"
-    return parse_spec(text, reference)
+            text = f"sb3:{parts[1]}:{resolve_portable(parts[2], root)}"
+    return parse_spec(text, reference, root)
+
+
+def check_destination(path: Path) -> None:
+    """LeaderboardError unless an entry can be written at ``path`` (checked before playing).
+
+    Every existing folder on the way must be a folder, and the nearest existing one must
+    accept a new file (probed with a temporary file, removed at once); nothing is created.
+    """
+    if path.is_dir():
+        raise LeaderboardError(f"cannot write entry {path}: it is a folder")
+    folder = path.parent
+    while not folder.exists():
+        if folder.is_symlink():  # a dangling link
+            raise LeaderboardError(f"cannot write entry {path}: {folder} is a broken link")
+        folder = folder.parent
+    if not folder.is_dir():
+        raise LeaderboardError(f"cannot write entry {path}: {folder} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".mca-gym-probe-", dir=folder)
+    except OSError as exc:
+        raise LeaderboardError(f"cannot write entry {path}: {folder} is not writable ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _identity(entry: Mapping[str, Any]) -> dict[str, Any]:
+    """What makes two entries the same evaluation: env, suite, seeds, policies and their files."""
+    return {
+        "env_id": entry.get("env_id"),
+        "suite": (entry.get("suite") or {}).get("name"),
+        "seeds": (entry.get("suite") or {}).get("seeds"),
+        "policies": [run.get("policy") for run in entry.get("runs") or [] if isinstance(run, Mapping)],
+        "checkpoints": [
+            (run.get("checkpoint") or {}).get("sha256") for run in entry.get("runs") or [] if isinstance(run, Mapping)
+        ],
+    }
+
+
+def check_overwrite(path: Path, planned: Mapping[str, Any]) -> None:
+    """LeaderboardError when ``path`` holds an entry of another evaluation than ``planned``.
+
+    A re-run of the same evaluation (env, suite, seeds, policy specs and checkpoint hashes)
+    replaces its entry; anything else there is kept unless the caller forces it.
+    """
+    if not path.exists():
+        return
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        old = None
+    hint = "pass --name NAME to keep both, or --force to replace it"
+    if not isinstance(old, Mapping):
+        raise LeaderboardError(f"{path} exists and is not a leaderboard entry; {hint}")
+    a, b = _identity(old), _identity(planned)
+    differs = [k for k in a if a[k] != b[k]]
+    if differs:
+        policy = a["policies"][0] if a["policies"] else None
+        raise LeaderboardError(
+            f"{path} holds the entry of another evaluation ({', '.join(differs)} differ; its policy is {policy!r}); {hint}"
+        )
 
 
 def play_runs(
@@ -201,12 +265,13 @@ def evaluate(
     suite: str = "test",
     episodes: int | None = None,
     workers: int | None = None,
-    out: str | os.PathLike[str] = "leaderboards",
+    out: str | os.PathLike[str] = DEFAULT_OUT,
     name: str | None = None,
     training: Any = None,
     progress: bool = True,
     backend: str = "process",
     ray_address: str | None = None,
+    force: bool = False,
 ) -> tuple[Path, dict[str, Any]]:
     """Evaluate one policy (or several runs of one method) and write its entry.
 
@@ -216,7 +281,8 @@ def evaluate(
         suite: ``"test"``, ``"validation"`` or ``"train"`` (train needs ``episodes``).
         episodes: play the first N seeds of the suite; default all.
         workers: processes, default min(cpu count, 2); results do not depend on it.
-        out: leaderboard folder; the entry goes to ``<out>/<env id>/<name>.json``.
+        out: leaderboard folder; the entry goes to ``<out>/<env id>/<name>.json``. Default
+            ``runs/leaderboard`` (ignored by git); the shipped entries are in ``leaderboards``.
         name: entry name; default derived from the spec.
         training: training details, a dict (or a list of dicts, one per run).
         progress: show a progress bar when stderr is a terminal.
@@ -224,25 +290,25 @@ def evaluate(
             episodes' results are the same.
         ray_address: Ray cluster address for ``backend="ray"``; default the running or a new
             local Ray instance.
+        force: replace an entry of another evaluation at the destination (by default that is
+            an error: a re-run of the same evaluation replaces its entry, nothing else does).
 
     Returns:
         (path of the entry, the entry).
 
     Raises:
-        LeaderboardError: for a bad env, suite, spec, checkpoint, name or a misfit policy;
-            nothing is written then.
+        LeaderboardError: for a bad env, suite, spec, checkpoint, name, an unwritable
+            destination, another evaluation's entry there, or a misfit policy; all but the
+            last are found before any episode is played, and nothing is written then.
     """
     runner = runner_for(env_id)
     seeds = select_seeds(suite, episodes)
-    texts = [policies] if isinstance(policies, str) else list(policies)
-    if not texts:
-        raise LeaderboardError("no policy given")
-    specs = [parse_spec(t, runner.reference) for t in texts]
-    name = check_name(name) if name is not None else default_name(specs)
-    path = entry_path(out, env_id, name)
+    specs, path = _plan(env_id, policies, out, name)
+    name = path.stem
     workers = check_workers(workers)
     check_backend(backend)
-    per_run_training = _training_per_run(training, len(specs))
+    check_destination(path)
+    per_run_training = _training_per_run(training, len(specs), leaderboard_root(out))
     sources = [policy_source(s) for s in specs]
     env = runner.describe(env_id, sources[0].observation_format)
     runs = []
@@ -251,6 +317,8 @@ def evaluate(
         details["observation_format"] = source.observation_format
         details["training"] = info
         runs.append(details)
+    if not force:
+        check_overwrite(path, {"env_id": env_id, "suite": {"name": suite, "seeds": seeds}, "runs": runs})
     start = time.perf_counter()
     results = play_runs(
         env_id, specs, seeds, workers, progress=progress, desc=name, backend=backend, ray_address=ray_address
@@ -277,6 +345,26 @@ def evaluate(
     except OSError as exc:
         raise LeaderboardError(f"cannot write entry {path}: {exc}") from None
     return path, entry
+
+
+def _plan(
+    env_id: str, policies: str | Sequence[str], out: str | os.PathLike[str], name: str | None
+) -> tuple[list[PolicySpec], Path]:
+    runner = runner_for(env_id)
+    texts = [policies] if isinstance(policies, str) else list(policies)
+    if not texts:
+        raise LeaderboardError("no policy given")
+    root = leaderboard_root(out)
+    specs = [parse_spec(t, runner.reference, root) for t in texts]
+    name = check_name(name) if name is not None else default_name(specs)
+    return specs, entry_path(out, env_id, name)
+
+
+def entry_destination(
+    env_id: str, policies: str | Sequence[str], out: str | os.PathLike[str] = DEFAULT_OUT, name: str | None = None
+) -> Path:
+    """The path :func:`evaluate` would write its entry to (``<out>/<env id>/<name>.json``)."""
+    return _plan(env_id, policies, out, name)[1]
 
 
 def combine_entries(entries: Sequence[Mapping[str, Any]], name: str) -> dict[str, Any]:

@@ -5,6 +5,12 @@ Workers are started with the ``forkserver`` method where the platform has it, el
 own env and policy, so results do not depend on the number of workers or on the order in
 which the tasks run. Torch, if a policy uses it, runs single-threaded in every case, so that
 its floating point reductions are the same in the pool and in this process.
+
+The pool never outlives its parent: on any exception in this process (a user error, Ctrl-C,
+the command line's SIGTERM handler) the workers are terminated at once, and each worker
+watches a pipe whose only write end this process holds, so that it exits by itself when this
+process dies, even by SIGKILL. The forkserver and the resource tracker then exit too (they
+live only as long as some process holds their pipes).
 """
 
 from __future__ import annotations
@@ -13,9 +19,11 @@ import contextlib
 import multiprocessing
 import os
 import sys
+import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.runners import EpisodeResult, runner_for
@@ -68,6 +76,34 @@ def play_task(task: Task) -> EpisodeResult:
     source = policy_source(task.spec)
     _torch_single_thread()
     return runner_for(task.env_id).play(task.env_id, source, task.seed, task.keep_trajectory)
+
+
+def _watch_parent(conn: Connection) -> None:
+    """Worker initializer: exit as soon as the parent's end of ``conn`` closes (the parent died).
+
+    The parent never sends anything, so ``recv_bytes`` returns only by EOFError (or OSError)
+    when the last write end closes, which the kernel does when the parent process ends.
+    """
+
+    def watch() -> None:
+        with contextlib.suppress(EOFError, OSError):
+            conn.recv_bytes()
+        os._exit(1)
+
+    threading.Thread(target=watch, name="mca-gym-parent-watch", daemon=True).start()
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what is pending and terminate the workers now (running episodes are abandoned)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.join(timeout=10)
+    pool.shutdown(wait=True)
 
 
 def _context() -> multiprocessing.context.BaseContext:
@@ -132,7 +168,11 @@ def run_tasks(
                     results[i] = play_task(task)
                     bar.update(1)
             return results  # type: ignore[return-value]
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=_context())
+        ctx = _context()
+        read_end, write_end = ctx.Pipe(duplex=False)  # workers read; only this process holds write_end
+        pool = ProcessPoolExecutor(
+            max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_watch_parent, initargs=(read_end,)
+        )
         try:
             futures = {pool.submit(play_task, task): i for i, task in enumerate(tasks)}
             pending = set(futures)
@@ -142,7 +182,11 @@ def run_tasks(
                     results[futures[fut]] = fut.result()  # re-raises a worker's exception
                     bar.update(1)
         except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)
+            _stop_pool(pool)
             raise
-        pool.shutdown(wait=True)
+        else:
+            pool.shutdown(wait=True)
+        finally:
+            write_end.close()
+            read_end.close()
     return results  # type: ignore[return-value]

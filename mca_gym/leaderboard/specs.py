@@ -7,7 +7,9 @@ Three forms:
     for the import path the env's runner names, e.g. ``baselines.mca_analytic:MCAPolicy``.
 ``sb3:ALGO:PATH.zip``
     A stable-baselines3 (or sb3-contrib) checkpoint, loaded with ``ALGO.load(PATH,
-    device="cpu")``. If a VecNormalize file was saved beside it, its observation
+    device="cpu")``. On the command line PATH is relative to the current folder; in an entry
+    it is relative to the entry's root (:mod:`mca_gym.leaderboard.paths`), under which the
+    checkpoint must lie. If a VecNormalize file was saved beside it, its observation
     normalization is applied to every observation before ``predict`` (statistics frozen).
     The file is looked for, in this order, in the checkpoint's folder:
     ``<name>_vecnormalize.pkl`` for ``<name>.zip``; ``<prefix>_vecnormalize_<n>_steps.pkl``
@@ -31,12 +33,13 @@ import hashlib
 import importlib
 import pickle
 import re
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from mca_gym.leaderboard.errors import LeaderboardError, PolicyError
-from mca_gym.leaderboard.paths import portable_path, resolve_portable
+from mca_gym.leaderboard.paths import default_root, portable_path, resolve_portable
 
 _IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _IMPORT_RE = re.compile(rf"^{_IDENT}(\.{_IDENT})*:{_IDENT}(\.{_IDENT})*$")
@@ -53,7 +56,10 @@ class PolicySpec:
     target: str
     """Import path ``module:attr`` (mca, factory) or the algorithm's class name (sb3)."""
     path: str | None = None
-    """Checkpoint path relative to the repository root (sb3 only)."""
+    """Checkpoint path relative to the entry's root, as stored (sb3 only)."""
+    file: str | None = None
+    """Absolute checkpoint path where this process found it (sb3 only); workers on another
+    machine (Ray) that lack it resolve ``path`` against their own checkout instead."""
 
     @property
     def is_reference(self) -> bool:
@@ -61,15 +67,18 @@ class PolicySpec:
         return self.kind == "mca"
 
 
-def parse_spec(text: str, reference: str) -> PolicySpec:
+def parse_spec(text: str, reference: str, root: str | os.PathLike[str] | None = None) -> PolicySpec:
     """Parse and check a policy spec (see the module docstring).
 
     Args:
         text: the spec as given.
         reference: import path the ``mca`` alias stands for in this env.
+        root: the folder a checkpoint path is stored relative to (the entry's root);
+            default :func:`~mca_gym.leaderboard.paths.default_root`.
 
     Raises:
-        LeaderboardError: for an unknown form, an unknown algorithm or a missing checkpoint.
+        LeaderboardError: for an unknown form, an unknown algorithm, a missing checkpoint or
+            one outside ``root``.
     """
     text = text.strip()
     if text == "mca":
@@ -84,8 +93,8 @@ def parse_spec(text: str, reference: str) -> PolicySpec:
         if not path.is_file():
             raise LeaderboardError(f"checkpoint not found: {parts[2]}")
         algo = sb3_algorithm(parts[1]).__name__
-        stored = portable_path(path)
-        return PolicySpec(f"sb3:{algo}:{stored}", "sb3", algo, stored)
+        stored = portable_path(path, default_root() if root is None else root)
+        return PolicySpec(f"sb3:{algo}:{stored}", "sb3", algo, stored, str(path.resolve()))
     if _IMPORT_RE.match(text):
         return PolicySpec(text, "factory", text)
     raise LeaderboardError(
@@ -165,10 +174,16 @@ class SB3Policy:
         return self.model.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
+def checkpoint_file(spec: PolicySpec) -> Path:
+    """Where to read an sb3 spec's checkpoint: ``spec.file``, else ``spec.path`` under :func:`default_root`."""
+    if spec.file is not None and Path(spec.file).is_file():
+        return Path(spec.file)
+    return resolve_portable(spec.path or "", default_root())
+
+
 @functools.lru_cache(maxsize=8)
-def _load_sb3(algo: str, path: str) -> tuple[Any, Any | None]:
+def _load_sb3(algo: str, path: str, checkpoint: Path) -> tuple[Any, Any | None]:
     cls = sb3_algorithm(algo)
-    checkpoint = resolve_portable(path)
     if not checkpoint.is_file():
         raise LeaderboardError(f"checkpoint not found: {path}")
     try:
@@ -184,12 +199,18 @@ def _load_sb3(algo: str, path: str) -> tuple[Any, Any | None]:
             with open(vn_path, "rb") as f:
                 vn = pickle.load(f)
         except Exception as exc:
-            raise LeaderboardError(f"cannot read {portable_path(vn_path)}: {type(exc).__name__}: {exc}") from None
+            raise LeaderboardError(f"cannot read {_beside(path, vn_path)}: {type(exc).__name__}: {exc}") from None
         if not isinstance(vn, VecNormalize):
-            raise LeaderboardError(f"{portable_path(vn_path)} is not a pickled VecNormalize")
+            raise LeaderboardError(f"{_beside(path, vn_path)} is not a pickled VecNormalize")
         vn.training = False
         vn.norm_reward = False
     return model, vn
+
+
+def _beside(stored: str, other: Path) -> str:
+    """The stored form of a file ``other`` that lies beside the checkpoint stored as ``stored``."""
+    parent = Path(stored).parent
+    return (parent / other.name).as_posix() if parent != Path(".") else other.name
 
 
 class PolicySource:
@@ -201,7 +222,7 @@ class PolicySource:
         self._model: Any = None
         self._vecnormalize: Any = None
         if spec.kind == "sb3":
-            self._model, self._vecnormalize = _load_sb3(spec.target, spec.path)
+            self._model, self._vecnormalize = _load_sb3(spec.target, spec.path, checkpoint_file(spec))
         else:
             try:
                 self._factory = import_object(spec.target)
@@ -253,7 +274,7 @@ class PolicySource:
         if self.spec.kind != "sb3":
             out["import_path"] = self.spec.target
         if self.spec.kind == "sb3":
-            checkpoint = resolve_portable(self.spec.path)
+            checkpoint = checkpoint_file(self.spec)
             vn_path = vecnormalize_path(checkpoint)
             out["checkpoint"] = {
                 "algorithm": self.spec.target,
@@ -261,7 +282,7 @@ class PolicySource:
                 "sha256": file_sha256(checkpoint),
                 "vecnormalize": None
                 if vn_path is None
-                else {"path": portable_path(vn_path), "sha256": file_sha256(vn_path)},
+                else {"path": _beside(self.spec.path or "", vn_path), "sha256": file_sha256(vn_path)},
             }
         return out
 
