@@ -69,7 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     vf = sub.add_parser("verify", help="re-run an entry and check that every number reproduces exactly")
     vf.add_argument("entry", metavar="ENTRY", help="path of the entry JSON")
-    vf.add_argument("--episodes", type=int, default=None, metavar="N", help="re-run only the first N seeds")
+    vf.add_argument(
+        "--episodes", type=int, default=None, metavar="N",
+        help="replay only the first N seeds of each run (the others are checked for consistency only)",
+    )
     vf.add_argument("--workers", type=int, default=None, metavar="W", help="worker processes (default: min(cpu count, 2))")
     _add_backend_flags(vf)
     vf.add_argument("--no-progress", action="store_true", help="no progress bar (it shows only when stderr is a terminal)")

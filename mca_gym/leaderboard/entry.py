@@ -14,7 +14,8 @@ An entry is ``<out>/<env id>/<entry name>.json`` with these keys (``schema_versi
 ``reference``       true for the analytic reference (``mca``).
 ``runs``            one object per run (training seed): ``policy`` spec, ``import_path``
                     (what ``mca`` / ``module:factory`` resolved to, null for sb3), ``checkpoint``
-                    (``algorithm``, ``path`` relative to the repository root, ``sha256``,
+                    (``algorithm``, ``path`` relative to the entry's root, see
+                    :mod:`mca_gym.leaderboard.paths`, ``sha256``,
                     ``vecnormalize``: ``{path, sha256}`` or null) or null, ``training``
                     (user-given details: algorithm, timesteps, seed, wall time...) or null,
                     ``observation_format`` the policy read.

@@ -2,10 +2,11 @@
 
 Paths in entries (checkpoints, VecNormalize files) are relative to the entry's **root**:
 
-* the checkout of this project that holds the entry file, i.e. the nearest folder above it
-  with a ``pyproject.toml`` and a ``mca_gym/`` package (so ``leaderboards/<env>/<name>.json``
-  and ``runs/leaderboard/<env>/<name>.json`` of a checkout resolve against the checkout);
-* outside any checkout, the folder that holds the leaderboard folder: ``<out>/..`` for the
+* the repository that holds the entry file: the nearest folder above it that is a checkout
+  of this project (a ``pyproject.toml`` and a ``mca_gym/`` package) or a git work tree (a
+  ``.git``). So ``leaderboards/<env>/<name>.json`` and ``runs/leaderboard/<env>/<name>.json``
+  of a checkout resolve against the checkout;
+* outside any repository, the folder that holds the leaderboard folder: ``<out>/..`` for the
   entry ``<out>/<env>/<name>.json``.
 
 A checkpoint must lie under the root of the entry that names it, so an entry means the same
@@ -43,9 +44,18 @@ def checkout_root(start: str | os.PathLike[str]) -> Path | None:
     return None
 
 
+def repository_root(start: str | os.PathLike[str]) -> Path | None:
+    """The nearest checkout of this project or git work tree at or above ``start``, or None."""
+    here = Path(start).expanduser().resolve()
+    for folder in (here, *here.parents):
+        if is_checkout(folder) or (folder / ".git").exists():
+            return folder
+    return None
+
+
 def leaderboard_root(out: str | os.PathLike[str]) -> Path:
     """Root of the entries written under the leaderboard folder ``out`` (module docstring)."""
-    return checkout_root(out) or Path(out).expanduser().resolve().parent
+    return repository_root(out) or Path(out).expanduser().resolve().parent
 
 
 def entry_root(entry_file: str | os.PathLike[str]) -> Path:

@@ -477,20 +477,40 @@ def compare_entries(new: Mapping[str, Any], old: Mapping[str, Any], label: str, 
             if same_set:
                 return [f"matches {label}: all {len(common)} episodes identical"]
             return [f"matches {label} on the {per_run} seeds played: {len(common)} episodes identical (it holds {len(b)})"]
-        lines = [f"differs from {label}: {len(differ)} of {len(common)} common episodes differ"]
+        worst = max(_relative_change(b[k].get(m), a[k].get(m)) for k in differ for m in set(a[k]) | set(b[k]))
+        lines = [
+            f"differs from {label}: {len(differ)} of {len(common)} common episodes differ "
+            f"(largest relative change of a metric: {worst:.2g})"
+        ]
         if not same_set:
             return lines + [f"  (aggregates not compared: it holds {len(b)} episodes, this run {len(a)})"]
         changed = []
         for metric in sorted(set(new["aggregates"]) | set(old["aggregates"])):
             x, y = new["aggregates"].get(metric) or {}, old["aggregates"].get(metric) or {}
             if _roundtrip(x) != _roundtrip(y):
-                changed.append(f"  {metric}: mean {_fmt(x.get('mean'))} (shipped {_fmt(y.get('mean'))}), "
-                               f"IQM {_fmt(x.get('iqm'))} (shipped {_fmt(y.get('iqm'))})")
+                mean, mean_old = _fmt_pair(x.get("mean"), y.get("mean"))
+                iqm, iqm_old = _fmt_pair(x.get("iqm"), y.get("iqm"))
+                changed.append(f"  {metric}: mean {mean} (shipped {mean_old}), IQM {iqm} (shipped {iqm_old})")
         more = len(changed) - max_lines
         return lines + changed[:max_lines] + ([f"  ... and {more} more aggregates differ"] if more > 0 else [])
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
         return [f"not compared with {label}: it is not a well-formed entry ({type(exc).__name__}: {exc})"]
 
 
-def _fmt(value: Any) -> str:
-    return "–" if value is None else f"{value:.4g}"
+def _fmt_pair(new: Any, old: Any) -> tuple[str, str]:
+    """Both values to 4 significant digits, or in full when those would look the same."""
+
+    def fmt(v: Any, full: bool) -> str:
+        return "–" if v is None else (repr(v) if full else f"{v:.4g}")
+
+    short = fmt(new, False), fmt(old, False)
+    return (fmt(new, True), fmt(old, True)) if short[0] == short[1] and new != old else short
+
+
+def _relative_change(old: Any, new: Any) -> float:
+    """|new - old| / max(|old|, |new|); 0 when equal, inf when only one is defined."""
+    if old is None or new is None:
+        return 0.0 if old is None and new is None else math.inf
+    if old == new:
+        return 0.0
+    return abs(new - old) / max(abs(old), abs(new))
