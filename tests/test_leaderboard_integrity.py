@@ -208,6 +208,15 @@ def test_a_malformed_entry_is_one_line_exit_2_naming_the_field(case, fresh, tmp_
     assert field in err, err
 
 
+def test_unreadable_entries_are_one_line_exit_2(tmp_path, capsys):
+    for name, text, expected in (("deep.json", "[" * 100_000, "nested too deeply"),
+                                 ("latin.json", b"{\"name\": \"\xe9\"}", "cannot read entry")):
+        path = tmp_path / name
+        path.write_bytes(text if isinstance(text, bytes) else text.encode())
+        code, _, err = verify(path, capsys)
+        assert code == 2 and err.count("\n") == 1 and expected in err and name in err, err
+
+
 # ----------------------------------------------------------------------------- 3. destinations
 
 
@@ -411,12 +420,13 @@ def _tiny_ppo(folder: Path) -> Path:
 
 
 def test_an_entry_and_its_checkpoint_move_together(tmp_path, capsys):
+    (tmp_path / "project" / ".git").mkdir(parents=True)  # a git work tree: the entries' root
     checkpoint = _tiny_ppo(tmp_path / "project" / "runs" / "ppo")
-    path, entry = evaluate(ENV, f"sb3:PPO:{checkpoint}", episodes=1, workers=1, out=tmp_path / "project" / "lb",
-                           progress=False)
+    out = tmp_path / "project" / "runs" / "leaderboard"
+    path, entry = evaluate(ENV, f"sb3:PPO:{checkpoint}", episodes=1, workers=1, out=out, progress=False)
     assert entry["runs"][0]["checkpoint"]["path"] == "runs/ppo/model.zip" and entry["policy"] == "sb3:PPO:runs/ppo/model.zip"
     shutil.move(tmp_path / "project", tmp_path / "moved")
-    code, out, err = verify(tmp_path / "moved" / "lb" / ENV / path.name, capsys)
+    code, _, err = verify(tmp_path / "moved" / "runs" / "leaderboard" / ENV / path.name, capsys)
     assert code == 0, err
 
 
@@ -436,3 +446,4 @@ def test_shipped_checkpoints_resolve_against_the_checkout_not_site_packages(tmp_
     shipped = Path(__file__).resolve().parent.parent / "leaderboards" / ENV / "ppo.json"
     report = verify_entry(shipped, episodes=1, workers=1, progress=False)
     assert report.consistent, report.differences[:5]
+

@@ -216,6 +216,8 @@ def read_entry(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise LeaderboardError(f"entry not found: {path}") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise LeaderboardError(f"cannot read entry {path}: {exc}") from None
+    except RecursionError:
+        raise LeaderboardError(f"cannot read entry {path}: JSON nested too deeply") from None
     return validate(data, str(path))
 
 
