@@ -58,6 +58,7 @@ METRICS: dict[str, MetricInfo] = {
     "formation_error_worst50_m": MetricInfo("m", "mean of the worst 50% of step formation errors", True),
     # smoothness
     "steering_rate_rms_rad_s": MetricInfo("rad/s", "RMS steering rate d(gamma)/dt", True),
+    "steering_at_limit_frac": MetricInfo("-", "share of steps whose steering change is at the rate limit", True),
     "longitudinal_jerk_rms_m_s3": MetricInfo("m/s^3", "RMS longitudinal jerk d2v/dt2", True),
     "lateral_jerk_rms_m_s3": MetricInfo("m/s^3", "RMS lateral jerk d(v^2 tan(gamma)/l_b)/dt", True),
     "curvature_rate_rms_1_m_s": MetricInfo("1/(m s)", "RMS curvature rate d(tan(gamma)/l_b)/dt", True),
@@ -168,6 +169,23 @@ def steering_rate(steering: np.ndarray, dt: float) -> np.ndarray:
     return np.diff(np.asarray(steering, dtype=np.float64)) / _check_dt(dt)
 
 
+#: Relative tolerance of "at the rate limit": |dgamma| >= (1 - AT_LIMIT_RTOL) steer_rate_max dt.
+AT_LIMIT_RTOL = 1e-3
+
+
+def at_rate_limit(steering: np.ndarray, steer_rate_max: float, dt: float) -> np.ndarray:
+    """Whether each step's steering change is at the actuator's rate limit (N booleans).
+
+    A step is at the limit when |gamma_{k+1} - gamma_k| >= (1 - AT_LIMIT_RTOL) steer_rate_max dt:
+    the actuator moved as fast as it can, so the command asked for at least that much. A bang-bang
+    or weaving controller spends a large share of its steps there.
+    """
+    if not (math.isfinite(steer_rate_max) and steer_rate_max > 0.0):
+        raise ValueError(f"steer_rate_max must be a positive finite number of rad/s, got {steer_rate_max!r}")
+    step = np.abs(np.diff(np.asarray(steering, dtype=np.float64)))
+    return step >= (1.0 - AT_LIMIT_RTOL) * steer_rate_max * _check_dt(dt)
+
+
 def longitudinal_jerk(speed: np.ndarray, dt: float) -> np.ndarray:
     """Longitudinal jerk (v_{k+1} - 2 v_k + v_{k-1}) / dt^2, in m/s^3 (N - 1 samples)."""
     dt = _check_dt(dt)
@@ -274,6 +292,7 @@ def episode_metrics(
     wheelbase: float,
     safety_margin: float,
     *,
+    steer_rate_max: float = 1.0,
     ttc_horizon: float = TTC_HORIZON_S,
 ) -> dict[str, float]:
     """Every metric of :data:`METRICS` for one episode.
@@ -284,6 +303,8 @@ def episode_metrics(
             spacing of ``trace.time``.
         wheelbase: l_b in m (``env.unwrapped.vehicle_params.wheelbase``).
         safety_margin: clearance in m below which a step counts as inside the margin.
+        steer_rate_max: the steering actuator's rate limit in rad/s
+            (``env.unwrapped.vehicle_params.steer_rate_max``), for ``steering_at_limit_frac``.
         ttc_horizon: cap of the time to collision in s.
 
     Raises:
@@ -310,6 +331,7 @@ def episode_metrics(
     out.update(
         {
             "steering_rate_rms_rad_s": rms(steering_rate(trace.steering, dt)),
+            "steering_at_limit_frac": float(np.mean(at_rate_limit(trace.steering, steer_rate_max, dt))),
             "longitudinal_jerk_rms_m_s3": rms(longitudinal_jerk(trace.speed, dt)),
             "lateral_jerk_rms_m_s3": rms(lateral_jerk(trace.speed, trace.steering, wheelbase, dt)),
             "curvature_rate_rms_1_m_s": rms(curvature_rate(trace.steering, wheelbase, dt)),

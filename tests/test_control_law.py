@@ -11,6 +11,7 @@ from baselines.mca_analytic.control_law import (
     Gains,
     RecoveryGains,
     Regularization,
+    distance_weight,
     fade_in,
     lyapunov,
     recovery_control,
@@ -19,6 +20,7 @@ from baselines.mca_analytic.control_law import (
     target_reaching_control,
     tracking_errors,
 )
+from baselines.mca_analytic.selection import WAYPOINT_GAINS
 from mca_gym.vehicle import VehicleParams, integrate_arc, rate_limit
 
 PARAMS = VehicleParams()
@@ -282,18 +284,21 @@ def test_finite_for_100000_random_and_singular_inputs():
 # --------------------------------------------------------------------------- Lyapunov decrease
 
 
-def _v_along_closed_loop(start, vt: float, dt: float, duration: float, line_scale: float = math.inf):
+def _v_along_closed_loop(
+    start, vt: float, dt: float, duration: float, line_scale: float = math.inf,
+    distance_scale: float = math.inf, k: Gains = Gains(),
+):
     """V of eq. 8 along the unsaturated closed loop (eq. 6 integrated exactly per step), the
     target moving at v_T along theta_T = 0 from the origin (v_T = 0: static)."""
-    k, reg = Gains(), Regularization()
+    reg = Regularization()
     x, y, th = start
     values, visited_reg = [], False
     for i in range(int(round(duration / dt))):
         target = (vt * i * dt, 0.0, 0.0, vt, 0.0)
-        values.append(lyapunov((x, y, th), target, k, line_scale))
+        values.append(lyapunov((x, y, th), target, k, line_scale, distance_scale))
         e = tracking_errors((x, y, th), target)
         visited_reg |= abs(math.sin(e.e_theta)) < reg.sin_eps and abs(math.sin(e.e_RT)) > 1e-3
-        v, gamma = target_reaching_control((x, y, th), target, k, L_B, reg, line_scale)
+        v, gamma = target_reaching_control((x, y, th), target, k, L_B, reg, line_scale, distance_scale)
         x, y, th = integrate_arc(x, y, th, v, gamma, L_B, dt)
     return np.array(values), visited_reg
 
@@ -334,6 +339,16 @@ def test_bounded_lyapunov_by_hand_and_non_increasing_along_target_reaching():
             values, _ = _v_along_closed_loop(start, vt, 1e-3, 6.0, line_scale=1.0)
             assert np.all(np.diff(values) <= 1e-12 * values[:-1])
             assert values[-1] < 0.2 * values[0]
+
+
+@pytest.mark.parametrize("vt", [0.0, 1.0])
+def test_lyapunov_with_both_bounded_terms_non_increasing_for_the_waypoint_gains(vt):
+    """The MCA's waypoint law (WAYPOINT_GAINS, L_d = 3 m, L = 4 m): V with both log cosh terms
+    does not increase along the unsaturated closed loop (T_s = 1 ms), from starts 5-9 m out."""
+    for start in [(-6.0, 2.0, -0.3), (-5.0, -3.0, 0.9), (-8.0, 1.0, 0.6), (-4.0, 3.0, -1.0)]:
+        values, _ = _v_along_closed_loop(start, vt, 1e-3, 20.0, 4.0, 3.0, WAYPOINT_GAINS)
+        assert np.all(np.diff(values) <= 1e-12 * values[:-1])
+        assert values[-1] < 0.3 * values[0]
 
 
 def _leg_with_a_turn(line_scale: float, length: float = 20.0, turn: float = -math.pi / 3):
@@ -428,14 +443,15 @@ def test_literal_law_chatters_where_the_regularized_one_settles():
         assert np.sqrt(np.mean(settled[:, 3] ** 2)) > 0.5  # banging at the 1 rad/s rate limit
 
 
-def _reach(start, v_t: float, duration: float = 40.0):
-    k = Gains()
+def _reach(start, v_t: float, duration: float = 40.0, k: Gains = Gains(), distance_scale: float = math.inf):
     x, y, th = start
     v, gamma = 0.0, 0.0
     for _ in range(int(round(duration / T_S))):
         if v_t > 0.0 and x >= 0.0:
             break  # crossed the waypoint's Y axis (Algorithm 1 would switch here)
-        v_c, g_c = target_reaching_control((x, y, th), (0.0, 0.0, 0.0, v_t, 0.0), k, L_B)
+        v_c, g_c = target_reaching_control(
+            (x, y, th), (0.0, 0.0, 0.0, v_t, 0.0), k, L_B, Regularization(), math.inf, distance_scale
+        )
         v = rate_limit(v, min(max(v_c, 0.0), PARAMS.v_max), PARAMS.accel_max, T_S)
         gamma = rate_limit(gamma, min(max(g_c, -0.5), 0.5), PARAMS.steer_rate_max, T_S)
         x, y, th = integrate_arc(x, y, th, v, gamma, L_B, T_S)
@@ -449,6 +465,30 @@ def test_reaches_a_static_final_target_and_stops():
     for start in WAYPOINT_STARTS:
         e, v = _reach(start, 0.0)
         assert e.d < 0.1 and v < 0.05
+
+
+def test_waypoint_gains_alone_can_stop_beside_a_static_final_target():
+    """With the soft waypoint gains alone the car may reach e_x = 0 (and v = 0) before it has
+    closed its lateral offset: it stops up to 0.27 m beside the target. This is why the MCA
+    switches to the tracking gains within MCAConfig.final_approach_radius (tests/test_selection.py)."""
+    misses = [_reach(start, 0.0, duration=60.0, k=WAYPOINT_GAINS, distance_scale=3.0)[0].d for start in WAYPOINT_STARTS]
+    assert max(misses) > 0.2 and min(misses) < 0.1
+
+
+def test_bounded_distance_term_by_hand():
+    """K_d becomes K_d rho(d), rho = L tanh(d/L)/d; V's distance term is K_d L^2 log cosh(d/L)."""
+    assert distance_weight(0.0, 3.0) == 1.0 and distance_weight(5.0, math.inf) == 1.0
+    assert distance_weight(6.0, 3.0) == pytest.approx(3.0 * math.tanh(2.0) / 6.0, rel=1e-15)
+    # pose (0,0,0), target (6, 0) static, theta_T = 0: e_x = 6, e_y = 0, e_theta = e_RT = 0;
+    # eq. 12 with K_d rho: v_b = K_x K_d rho e_x = 1 * 1 * (3 tanh 2 / 6) * 6 = 3 tanh 2
+    k = Gains(K_d=1.0, K_l=1.0, K_o=1.0, K_x=1.0, K_theta=1.0, K_RT=1.0)
+    v, gamma = target_reaching_control((0.0, 0.0, 0.0), (6.0, 0.0, 0.0, 0.0, 0.0), k, L_B, Regularization(), math.inf, 3.0)
+    assert v == pytest.approx(3.0 * math.tanh(2.0), rel=1e-12) and gamma == 0.0
+    # V: K_d L^2 log cosh(d / L) + K_o (1 - cos e_theta) at (0, 0, 0.5) toward (6, 0, 0)
+    expected = 9.0 * math.log(math.cosh(2.0)) + (1.0 - math.cos(0.5))
+    pose = (0.0, 0.0, 0.5)
+    # the target line is the x axis: d_l = 0
+    assert lyapunov(pose, (6.0, 0.0, 0.0), k, distance_scale=3.0) == pytest.approx(expected, rel=1e-12)
 
 
 def test_crosses_a_waypoint_close_to_it():

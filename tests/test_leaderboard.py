@@ -468,7 +468,8 @@ def test_composite_score_definition():
     half = dict(ref_m, success=0.0)
     assert tables.composite_score(_fake_entry([1, 2], [ref_m, half]), ref) == 0.5  # SR 0.5
     undefined = dict(ref_m, time_to_complete_s=None)
-    assert tables.composite_score(_fake_entry([1], [undefined]), ref) == pytest.approx(4 / 5)
+    n = len(keys)
+    assert tables.composite_score(_fake_entry([1], [undefined]), ref) == pytest.approx((n - 1) / n)
     assert tables.composite_score(_fake_entry([3], [ref_m]), ref) is None  # reference lacks seed 3
     assert tables.normalized_term(0.0, 1.0, True) == 2.0 and tables.normalized_term(1.0, math.nan, True) is None
 
@@ -504,3 +505,24 @@ def test_sb3_checkpoint_with_vecnormalize(tmp_path):
     from mca_gym.leaderboard.verify import verify_entry
 
     assert verify_entry(path, workers=1, progress=False).ok
+
+
+def test_smoothness_is_compared_on_paired_completed_episodes_so_standing_still_is_not_smooth():
+    """A policy that completes one layout of two and stands still (steering rate 0) on the other
+    is compared on the completed layout only: its cell and ratio show that layout, where it
+    steers 1.5 times as hard as the reference."""
+    ref_m = {k: 1.0 for k in tables.COMPOSITE_METRICS} | {"success": 1.0}
+    ref = _fake_entry([1, 2], [dict(ref_m, steering_rate_rms_rad_s=0.4), dict(ref_m, steering_rate_rms_rad_s=0.6)], reference=True)
+    drove = dict(ref_m, steering_rate_rms_rad_s=0.9)
+    stood = dict(ref_m, steering_rate_rms_rad_s=0.0, success=0.0, time_to_complete_s=None)
+    entry = _fake_entry([1, 2], [stood, drove])
+    assert tables.paired_statistics(entry, ref, "steering_rate_rms_rad_s", "iqm") == (0.9, 0.6)
+    column = next(c for c in tables.WAYPOINT_COLUMNS if c.metric == "steering_rate_rms_rad_s")
+    assert tables.cell(entry, column, ref) == "0.9 (×1.50)"
+    # over all episodes (the old rule) it would have looked smoother than the reference
+    assert tables.statistic(entry, "steering_rate_rms_rad_s", "mean") < tables.statistic(ref, "steering_rate_rms_rad_s", "mean")
+    # a policy that never completes gets q = 0 on every paired term
+    never = _fake_entry([1, 2], [stood, stood])
+    assert tables.paired_statistics(never, ref, "steering_rate_rms_rad_s", "iqm")[0] != tables.paired_statistics(never, ref, "steering_rate_rms_rad_s", "iqm")[0]  # NaN
+    assert tables.composite_score(never, ref) == 0.0
+    assert "steering_at_limit_frac" in tables.COMPOSITE_METRICS and "steering_at_limit_frac" in tables.COMPLETED_ONLY

@@ -242,3 +242,19 @@ def test_episode_metrics_rejects_bad_inputs():
         M.episode_metrics(trace, DT, -1.0, 0.5)
     with pytest.raises(ValueError, match="at least one step"):
         M.episode_metrics(make_trace(0), DT, LB, 0.5)
+
+
+def test_steering_at_limit_frac_counts_the_steps_at_the_rate_limit():
+    # steering 0, 0.1, 0.2, 0.2, 0.15, 0.05, 0.0499: |dgamma| = 0.1, 0.1, 0, 0.05, 0.1, 0.0001
+    # with gamma_dot_max = 1 rad/s and T_s = 0.1 s the limit step is 0.1 rad: 3 of 6 steps
+    steering = np.array([0.0, 0.1, 0.2, 0.2, 0.15, 0.05, 0.0499])
+    trace = make_trace(6, steering=steering)
+    out = M.episode_metrics(trace, DT, LB, 0.5, steer_rate_max=1.0)
+    assert out["steering_at_limit_frac"] == pytest.approx(3 / 6)
+    # a faster actuator (2 rad/s): no step reaches its limit of 0.2 rad
+    assert M.episode_metrics(trace, DT, LB, 0.5, steer_rate_max=2.0)["steering_at_limit_frac"] == 0.0
+    # a triangle wave at the limit, as a bang-bang policy drives: every step
+    wave = 0.1 * np.array([0, 1, 2, 3, 2, 1, 0, -1, -2, -1, 0], dtype=float)
+    assert M.episode_metrics(make_trace(10, steering=wave), DT, LB, 0.5)["steering_at_limit_frac"] == 1.0
+    with pytest.raises(ValueError, match="steer_rate_max"):
+        M.at_rate_limit(steering, 0.0, DT)

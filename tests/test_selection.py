@@ -9,12 +9,22 @@ import pytest
 
 from baselines.mca_analytic.control_law import target_reaching_control
 from baselines.mca_analytic.limit_cycle import predicted_obstacle
-from baselines.mca_analytic.selection import MCAConfig, closest_hindering, enclosing_ellipse, mca_command
+from baselines.mca_analytic.selection import (
+    TRACKING_GAINS,
+    WAYPOINT_GAINS,
+    MCAConfig,
+    closest_hindering,
+    enclosing_ellipse,
+    mca_command,
+)
 from mca_gym.geometry import to_frame, wrap_angle
 from mca_gym.vehicle import VehicleParams, integrate_arc, rate_limit
 
 PARAMS = VehicleParams()
 CONFIG = MCAConfig()
+#: The waypoint law with the stiff tracking gains and the distance term as printed: it turns
+#: hard toward its target line, which is what the cut guard exists for.
+STIFF = {"waypoint_gains": TRACKING_GAINS, "distance_scale": math.inf}
 T_S = CONFIG.control_period
 STEP = PARAMS.steer_rate_max * T_S  # steering change the actuator follows in one period
 
@@ -102,7 +112,7 @@ def test_cut_guard_keeps_the_clearance_the_paper_rule_alone_loses(obstacle):
     line across the obstacle's rear half; the guard keeps the limit cycle's steering there."""
     clearances = {}
     for guard in (True, False):
-        config = MCAConfig(cut_guard=guard)
+        config = MCAConfig(cut_guard=guard, **STIFF)
         log, _ = simulate((0.0, 0.0, 0.0), (16.0, 0.0, 0.0, 0.0), [obstacle], config=config)
         clearances[guard] = min(distance_to_ellipse(row["x"], row["y"], *obstacle) for row in log)
     assert clearances[False] < PARAMS.radius < PARAMS.radius + 0.25 < clearances[True]
@@ -196,12 +206,40 @@ def test_guard_margin_keeps_the_law_from_turning_into_a_near_obstacle():
     more than its limit cycle: the cycle's command replaces it; with guard_margin = 0 it does not."""
     obstacle = [(1.5, 3.0, 1.0, 1.0, 0.0)]  # ellipse of influence: circle of 2.7 m, 0.65 m away
     waypoint = (20.0, 0.0, -1.0, 1.5)
-    assert closest_hindering(np.array(obstacle), waypoint[:2], PARAMS.radius, CONFIG.margin) is None
-    v_free, g_free, mode_free = mca_command(1.5, 0.3, waypoint, np.zeros((0, 5)), PARAMS, CONFIG)
+    config = MCAConfig(**STIFF)
+    assert closest_hindering(np.array(obstacle), waypoint[:2], PARAMS.radius, config.margin) is None
+    v_free, g_free, mode_free = mca_command(1.5, 0.3, waypoint, np.zeros((0, 5)), PARAMS, config)
     assert mode_free == "target" and g_free > 0.3  # turning left, toward the obstacle
-    v, g, mode = mca_command(1.5, 0.3, waypoint, obstacle, PARAMS, CONFIG)
+    v, g, mode = mca_command(1.5, 0.3, waypoint, obstacle, PARAMS, config)
     assert mode == "avoid" and g < g_free
-    assert mca_command(1.5, 0.3, waypoint, obstacle, PARAMS, MCAConfig(guard_margin=0.0)) == (v_free, g_free, "target")
+    unguarded = MCAConfig(guard_margin=0.0, **STIFF)
+    assert mca_command(1.5, 0.3, waypoint, obstacle, PARAMS, unguarded) == (v_free, g_free, "target")
+
+
+def test_waypoint_gains_meet_the_loop_gain_bound_of_the_control_law_docstring():
+    """K_theta + K_d L_d / K_o <= 4/9 cos^2(60 deg) / (v_max T_s): the sampled heading loop gain
+    g = v T_s k stays at or below 4/9 (real roots of z^2 - (1 - 3g/4) z + g/4) up to 60 deg."""
+    k = WAYPOINT_GAINS.K_theta + WAYPOINT_GAINS.K_d * CONFIG.distance_scale / WAYPOINT_GAINS.K_o
+    assert k == pytest.approx(0.525)
+    g_max = PARAMS.v_max * T_S * k / math.cos(math.pi / 3) ** 2
+    assert g_max <= 4.0 / 9.0
+    # the roots are real at that gain, complex (oscillating) for the paper's gains at 15 m
+    assert (1 - 0.75 * g_max) ** 2 - g_max >= 0.0
+    g_paper = PARAMS.v_max * T_S * (TRACKING_GAINS.K_theta + TRACKING_GAINS.K_d * 15.0 / TRACKING_GAINS.K_o)
+    assert (1 - 0.75 * g_paper) ** 2 - g_paper < 0.0
+
+
+def test_waypoint_law_steers_without_weave_on_a_long_leg_where_the_paper_gains_weave():
+    """Closed loop (1 rad/s steering actuator, T_s = 0.1 s): a waypoint 16 m ahead and 12 m to the
+    side whose theta_T is 60 deg from the bearing, so the car approaches at a large e_theta. The
+    paper's gains spend many steps at the steering-rate limit; the waypoint gains almost none."""
+    share = {}
+    for name, config in (("paper", MCAConfig(**STIFF)), ("smooth", CONFIG)):
+        log, _ = simulate((0.0, 0.0, 0.0), (16.0, 12.0, math.radians(97.0), 1.5), [], duration=12.0, config=config)
+        g = np.array([row["gamma"] for row in log])
+        share[name] = float(np.mean(np.abs(np.diff(g)) >= 0.999 * STEP))
+    assert share["paper"] > 0.5  # a triangle wave at the rate limit (72% measured)
+    assert share["smooth"] < 0.12  # the two ramps into a turn (9% measured)
 
 
 # --------------------------------------------------------------------------- moving obstacles
@@ -356,3 +394,22 @@ def test_closest_hindering_matches_the_limit_cycle_module_tests():
         assert closest_hindering(obs, goal, PARAMS.radius, CONFIG.margin) == expected
         found += expected is not None
     assert found > 100
+
+
+@pytest.mark.parametrize("start", [(-10.0, 2.0, 0.0), (-8.0, -3.0, 0.4), (-12.0, 4.0, -0.5), (-9.0, 0.0, 0.6), (-20.0, 6.0, 0.3)])
+def test_the_mca_stops_within_0_1_m_of_a_static_final_target(start):
+    """The waypoint law with its final approach (tracking gains within 3 m of a final target),
+    run on the env's actuator model (2 substeps per period) for 60 s without the E_dis stop."""
+    config = MCAConfig(stop_radius=0.05)
+    x, y, th = start
+    v = gamma = 0.0
+    for _ in range(600):
+        ex, ey = to_frame(0.0, 0.0, x, y, th)
+        v_cmd, g_cmd, _ = mca_command(v, gamma, (ex, ey, wrap_angle(-th), 0.0), np.zeros((0, 5)), PARAMS, config)
+        for _ in range(2):
+            v = rate_limit(v, v_cmd, PARAMS.accel_max, T_S / 2)
+            gamma = rate_limit(gamma, g_cmd, PARAMS.steer_rate_max, T_S / 2)
+            x, y, th = integrate_arc(x, y, th, v, gamma, PARAMS.wheelbase, T_S / 2)
+    assert math.hypot(x, y) < 0.1 and v < 0.05
+    # without the final approach the same start may stop beside the target and circle in recovery
+    assert MCAConfig().final_approach_radius == 3.0

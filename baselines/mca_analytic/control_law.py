@@ -47,6 +47,56 @@ derivation of eq. 12-13 goes through with every K_l d_l replaced by K_l sigma(d_
 ``sigma(d_l) = L tanh(d_l / L)``, and (*) is unchanged (tests/test_control_law.py checks both).
 The pull toward the target line is then at most K_l L, and the car converges to the line only
 within a few L of it.
+
+Bounded distance term (an extension beyond the paper; ``distance_scale`` L_d, math.inf for the
+law as printed). The term 1/2 K_d d^2 of V is replaced by ``K_d L_d^2 log cosh(d / L_d)``, of
+time derivative ``K_d rho(d) d d(d)/dt`` with ``rho(d) = L_d tanh(d / L_d) / d`` in (0, 1].
+Every K_d of eq. 12-13 becomes K_d rho(d) (:func:`distance_weight`), (*) is unchanged, and the
+extra term of a fixed waypoint becomes ``-v_T K_d rho(d) d cos e_RT``, <= 0 under (9) as before.
+Far from the target the distance terms of eq. 12-13 then grow like K_d L_d instead of K_d d.
+
+Heading-loop gain of the sampled, rate-limited loop (why the distance term is bounded, and how
+the waypoint gains of :class:`~baselines.mca_analytic.selection.MCAConfig` were chosen).
+For a static target (c_T = 0) outside the neighbourhoods, eq. 13 depends on the heading only
+through e_theta (e_RT, d and d_l are functions of the position; e_y = d sin(e_theta - e_RT)),
+and its sensitivity is
+
+    k = -dc/dtheta = [K_theta + K_d rho(d) d cos(e_RT) / K_o] / cos^2(e_theta)  (+ a K_RT term)
+
+(the K_l term, K_l sigma(d_l) cos e_theta / cos e_theta, does not depend on e_theta; the K_RT
+term is small beside it for the gains chosen, and negative for |e_theta| < pi/4 outside the
+sin-neighbourhood). A heading error phi then changes the commanded curvature by -k phi. The
+environment applies a command over ``n_substeps`` = 2 substeps of T_s / 2, each rate limit
+then an exact arc, so within the linear range the heading moves over one period by
+v T_s (u_k / 4 + 3 u_{k+1} / 4), u the actual curvature, and u_{k+1} = -k phi_k. With the loop
+gain g = v T_s k this gives the characteristic polynomial
+
+    z^2 - (1 - 3 g / 4) z + g / 4 = 0,
+
+whose roots are real (no oscillation) for g <= 4/9, complex with modulus sqrt(g)/2 above, and
+unstable for g >= 4. Past the linear range the 1 rad/s steering actuator saturates in rate, which
+adds phase lag and turns the under-damped loop into a limit cycle: a triangle wave of the
+steering at the rate limit. With the paper's gains (K_theta 1.5, K_d 0.2, K_o 1) and
+L_d = inf, k grows linearly with d and as 1/cos^2 e_theta: far from a waypoint whose route
+turns, the car heads for the waypoint at |e_theta| ~ 0.9 rad, where g = 0.2 m (4.5 /m) / 0.39
+> 2, and measured on 40 validation layouts of MCAWaypoint-v0 75-85% of those steps were at the
+limit (27% of all steps, RMS steering rate 0.54 rad/s). Bounding d alone (L_d = 5 m) left
+24%: the 1/cos^2 factor dominates.
+
+The waypoint gains are therefore chosen for g <= 4/9 over the operating range: v up to
+v_max = 2 m/s, every d, and |e_theta| up to 60 deg (the generator's largest turn at a
+waypoint), i.e. ``K_theta + K_d L_d / K_o <= 4/9 cos^2(pi/3) / (v_max T_s) = 0.56 /m``:
+K_theta = 0.3 /m, K_d = 0.15, L_d = 3 m, K_o = 2 give 0.525 /m at cos e_RT = 1 (g = 0.105 at
+e_theta = 0, 0.42 at 60 deg). Measured on the same 40 layouts: 3% of the steps at the limit,
+all in the transients after a waypoint switch or a change of controller, where the law asks for
+a new turn and the actuator ramps to it.
+K_x K_d = 0.45 1/s keeps the final approach's deceleration within the 1 m/s^2 actuator, and the
+approach speed K_x K_d L_d tanh(d / L_d) reaches 1.35 m/s far from a final target. The lateral
+loop (d_l, e_theta), linearized near the target line, is s^2 + v k s + v^2 (K_l + K_d rho)/K_o:
+K_l = 0.3 keeps it damped (zeta = k / (2 sqrt((K_l + K_d rho) / K_o)) ~ 0.5 at e_theta = 0).
+The limit-cycle set-point (avoidance) is tracked with the stiffer :class:`Gains` defaults:
+there d = R_S = 1 m and e_theta is small, so g stays below 0.4, and softer gains there let the
+car leave the cycle into the obstacle (validation collisions).
 """
 
 from __future__ import annotations
@@ -189,26 +239,46 @@ def tracking_errors(pose: Sequence[float], target: Sequence[float]) -> TrackingE
     return TrackingErrors(e_x=e_x, e_y=e_y, d=d, e_theta=e_th, e_RT=e_rt, d_l=d * math.sin(e_rt))
 
 
+def _bounded_square(x: float, scale: float) -> float:
+    """L^2 log cosh(x / L), the bounded stand-in for x^2 / 2 (x^2 / 2 itself for L = inf)."""
+    if scale == math.inf:
+        return 0.5 * x * x
+    # log cosh(u) without cancellation (log1p(2 sinh^2(u/2)), u small) or overflow (u large)
+    u = abs(x) / scale
+    if u < 20.0:
+        log_cosh = math.log1p(2.0 * math.sinh(0.5 * u) ** 2)
+    else:
+        log_cosh = u + math.log1p(math.exp(-2.0 * u)) - math.log(2.0)
+    return scale**2 * log_cosh
+
+
+def distance_weight(d: float, distance_scale: float) -> float:
+    """rho(d) = L tanh(d / L) / d in (0, 1] (1 at d = 0 and for L = inf): K_d of eq. 12-13 becomes
+    K_d rho(d) when the distance term of V is the bounded K_d L^2 log cosh(d / L)."""
+    if distance_scale == math.inf or d < 1e-9 * distance_scale:
+        return 1.0
+    return distance_scale * math.tanh(d / distance_scale) / d
+
+
 def lyapunov(
-    pose: Sequence[float], target: Sequence[float], gains: Gains = Gains(), line_scale: float = math.inf
+    pose: Sequence[float],
+    target: Sequence[float],
+    gains: Gains = Gains(),
+    line_scale: float = math.inf,
+    distance_scale: float = math.inf,
 ) -> float:
     """V of eq. 8: 1/2 K_d d^2 + 1/2 K_l d^2 sin^2(e_RT) + K_o (1 - cos e_theta).
 
-    With a finite ``line_scale`` L the target-line term is the bounded K_l L^2 log cosh(d_l / L)
-    of :func:`target_reaching_control` (see the module docstring).
+    With a finite ``line_scale`` L the target-line term is the bounded K_l L^2 log cosh(d_l / L),
+    with a finite ``distance_scale`` L_d the distance term is K_d L_d^2 log cosh(d / L_d), as in
+    :func:`target_reaching_control` (see the module docstring).
     """
     e = tracking_errors(pose, target)
-    if line_scale == math.inf:
-        line = 0.5 * e.d_l**2
-    else:
-        # log cosh(u) without cancellation (log1p(2 sinh^2(u/2)), u small) or overflow (u large)
-        u = abs(e.d_l) / line_scale
-        if u < 20.0:
-            log_cosh = math.log1p(2.0 * math.sinh(0.5 * u) ** 2)
-        else:
-            log_cosh = u + math.log1p(math.exp(-2.0 * u)) - math.log(2.0)
-        line = line_scale**2 * log_cosh
-    return 0.5 * gains.K_d * e.d**2 + gains.K_l * line + gains.K_o * (1.0 - math.cos(e.e_theta))
+    return (
+        gains.K_d * _bounded_square(e.d, distance_scale)
+        + gains.K_l * _bounded_square(e.d_l, line_scale)
+        + gains.K_o * (1.0 - math.cos(e.e_theta))
+    )
 
 
 def satisfies_condition_9(errors: TrackingErrors) -> bool:
@@ -242,16 +312,18 @@ def target_reaching_control(
     wheelbase: float = 1.28,
     reg: Regularization = Regularization(),
     line_scale: float = math.inf,
+    distance_scale: float = math.inf,
 ) -> tuple[float, float]:
     """(v, gamma) of eq. 10-13 (gamma = arctan(l_b c_c), eq. 11), before any saturation.
 
     target = (x_T, y_T, theta_T, v_T, c_T) with c_T = 1/r_cT (0 for a static or straight target).
     Equal to eq. 10-13 outside the neighbourhood of :class:`Regularization`; finite for every
     finite input. A finite ``line_scale`` L bounds the target-line term (module docstring):
-    d_l is replaced by L tanh(d_l / L) in the K_l terms of eq. 12-13; math.inf gives them as
-    printed.
+    d_l is replaced by L tanh(d_l / L) in the K_l terms of eq. 12-13; a finite
+    ``distance_scale`` L_d bounds the distance term: K_d becomes K_d rho(d),
+    rho = L_d tanh(d / L_d) / d (:func:`distance_weight`). math.inf gives them as printed.
     """
-    v, gamma, _ = control_with_errors(pose, target, gains, wheelbase, reg, line_scale)
+    v, gamma, _ = control_with_errors(pose, target, gains, wheelbase, reg, line_scale, distance_scale)
     return v, gamma
 
 
@@ -262,6 +334,7 @@ def control_with_errors(
     wheelbase: float,
     reg: Regularization,
     line_scale: float = math.inf,
+    distance_scale: float = math.inf,
 ) -> tuple[float, float, tuple[float, float, float, float, float]]:
     """(v, gamma, (e_x, e_y, d, e_theta, e_RT)): :func:`target_reaching_control` and the
     errors it used, so that a caller testing condition (9) does not compute them again."""
@@ -282,16 +355,17 @@ def control_with_errors(
     d_l = d * s_rt
     if line_scale != math.inf:
         d_l = line_scale * math.tanh(d_l / line_scale)
+    k_d = k.K_d * distance_weight(d, distance_scale)
     # eq. 13, term by term (1/r_cT = c_T; tan e_theta = sin e_theta / cos e_theta; d_l = d sin e_RT
     # as printed, or its bounded form)
     c_c = (
         c_t * inv_c
         + d * k.K_l * d_l * c_rt * c_t * inv_s * inv_c / k.K_o
         + k.K_theta * s * inv_c
-        + (k.K_d * e_y - k.K_l * d_l * co) * inv_c / k.K_o
+        + (k_d * e_y - k.K_l * d_l * co) * inv_c / k.K_o
         + fade_in(d, reg.d_fade) * k.K_RT * s_rt * s_rt * inv_s * inv_c
     )
-    v_b = k.K_x * (k.K_d * e_x + k.K_l * d_l * s + k.K_o * s * c_c)  # eq. 12
+    v_b = k.K_x * (k_d * e_x + k.K_l * d_l * s + k.K_o * s * c_c)  # eq. 12
     v = v_t * co + v_b  # eq. 10
     gamma = math.atan(wheelbase * c_c)  # eq. 11
     return v, gamma, errors

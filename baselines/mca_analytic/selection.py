@@ -76,19 +76,38 @@ EGO_POSE = (0.0, 0.0, 0.0)
 
 HALF_PI = 0.5 * math.pi
 
+#: Gains of eq. 8-13 for tracking a set-point that moves with the vehicle or a moving target
+#: (the limit-cycle set-point, the formation's virtual targets): the :class:`Gains` defaults.
+TRACKING_GAINS = Gains()
+
+#: Gains of eq. 8-13 for reaching a waypoint, with ``MCAConfig.distance_scale`` = 3 m: heading
+#: sensitivity K_theta + K_d L_d / K_o = 0.525 /m, so the sampled loop gain v_max T_s k stays
+#: <= 4/9 (no weave) for |e_theta| up to 60 deg (control_law module docstring). Tuned on the
+#: validation suites only: RMS steering rate 0.54 -> 0.24 rad/s on MCAWaypoint-v0, steps at
+#: the rate limit 27% -> 3%, with the same success and no collision.
+WAYPOINT_GAINS = Gains(K_d=0.15, K_l=0.3, K_o=2.0, K_x=3.0, K_theta=0.3, K_RT=0.02)
+
 
 @dataclass(frozen=True)
 class MCAConfig:
     """Parameters of the analytic MCA controller."""
 
     gains: Gains = field(default_factory=Gains)
-    """K of eq. 8-13."""
+    """K of eq. 8-13 for tracking the limit-cycle set-point (avoidance)."""
+    waypoint_gains: Gains = field(default_factory=lambda: WAYPOINT_GAINS)
+    """K of eq. 8-13 for reaching the waypoint (the 'target' controller). Chosen from the
+    heading-loop analysis of :mod:`~baselines.mca_analytic.control_law` (loop gain <= 4/9 at
+    v_max for |e_theta| up to 60 deg, with ``distance_scale``); the formation followers, which
+    track moving targets at short range, keep :data:`TRACKING_GAINS`."""
     regularization: Regularization = field(default_factory=Regularization)
     """Neighbourhoods where eq. 13 is regularized."""
     recovery: RecoveryGains = field(default_factory=RecoveryGains)
     """Behaviour outside condition (9)."""
-    margin: float = 0.5
-    """Safety margin in m added to R_R to grow an obstacle into its ellipse of influence."""
+    margin: float = 0.6
+    """Safety margin in m added to R_R to grow an obstacle into its ellipse of influence. 0.6 m
+    with the waypoint gains (validation suites: 0.5 m left one collision with a moving obstacle
+    on MCAWaypointDynamic-v0; 0.6 m none, and a least clearance of 0.47 m on MCAWaypoint-v0);
+    the formation followers keep 0.5 m (:func:`~baselines.mca_analytic.formation_policy.follower_mca_config`)."""
     mu: float = 0.2
     """mu of eq. 1-2 (1/m^2 times the field's speed unit): how sharply the field converges."""
     R_S: float = 1.0
@@ -117,6 +136,17 @@ class MCAConfig:
     6 wall collisions of MCAWaypointCorridor-v0 and the obstacle collision of MCAWaypoint-v0
     disappear with the least wall clearance >= 1.2 m in 99% of the corridor layouts (0.7 m for
     L = 6, 0.5 m for L = 8; 3 m and below cost more in the share of switches inside E_dis)."""
+    distance_scale: float = 3.0
+    """L_d in m of the bounded distance term of the waypoint law (``distance_scale`` of
+    :func:`~baselines.mca_analytic.control_law.target_reaching_control`, an extension beyond the
+    paper); math.inf gives eq. 8-13 as printed. It caps the distance term's share of the
+    heading-loop gain at K_d L_d / K_o (module docstring of the control law)."""
+    final_approach_radius: float = 3.0
+    """Distance in m to a final target (v_T = 0) within which the waypoint law uses ``gains``
+    (the stiff tracking gains, distance term as printed) instead of ``waypoint_gains``: near the
+    target d is small, so the loop gain v T_s k stays low with them, and they bring the car to
+    rest on the target (within 0.1 m) where the soft waypoint gains stop up to 0.27 m beside it
+    (the lateral loop is slower than the longitudinal one). 0 for the waypoint gains throughout."""
     prediction_horizon: float = 6.0
     """Cap in s on the time of closest approach at which a moving obstacle is predicted (a
     constant velocity is not to be trusted for ever). Validation suite of MCAWaypointDynamic-v0:
@@ -133,9 +163,13 @@ class MCAConfig:
 
     def __post_init__(self) -> None:
         require_positive("MCAConfig", self, ("margin", "mu", "avoid_speed", "control_period", "stop_radius", "prediction_speed"))
-        require_non_negative("MCAConfig", self, ("R_S", "guard_margin", "prediction_horizon", "reaction_time"))
+        require_non_negative(
+            "MCAConfig", self, ("R_S", "guard_margin", "prediction_horizon", "reaction_time", "final_approach_radius")
+        )
         if not self.line_scale > 0.0:  # math.inf allowed: the law as printed
             raise ValueError(f"MCAConfig.line_scale must be positive (math.inf allowed), got {self.line_scale!r}")
+        if not self.distance_scale > 0.0:
+            raise ValueError(f"MCAConfig.distance_scale must be positive (math.inf allowed), got {self.distance_scale!r}")
 
 
 # ------------------------------------------------------------------------ obstacle geometry
@@ -372,8 +406,12 @@ def _reach(
 ) -> tuple[float, float, str]:
     """(v, gamma, mode) of the control law toward the target, or of the recovery."""
     target = (x_t, y_t, th_t, v_t, c_t)
+    if v_t == 0.0 and x_t * x_t + y_t * y_t <= config.final_approach_radius**2:
+        gains, distance_scale = config.gains, math.inf  # final approach (MCAConfig.final_approach_radius)
+    else:
+        gains, distance_scale = config.waypoint_gains, config.distance_scale
     v, gamma, errors = control_with_errors(
-        EGO_POSE, target, config.gains, params.wheelbase, config.regularization, config.line_scale
+        EGO_POSE, target, gains, params.wheelbase, config.regularization, config.line_scale, distance_scale
     )
     arrived = v_t == 0.0 and errors[2] <= config.stop_radius
     if not arrived and _needs_recovery(errors, v):

@@ -205,7 +205,10 @@ def _waypoint_play(env_id: str, source: PolicySource, seed: int, keep_trajectory
         _drive(env, source, seed, max_steps=None)
         trace = env.trace
         u = env.unwrapped
-        metrics = to_json_safe(episode_metrics(trace, u.control_period, u.vehicle_params.wheelbase, u.safety_margin))
+        metrics = to_json_safe(episode_metrics(
+            trace, u.control_period, u.vehicle_params.wheelbase, u.safety_margin,
+            steer_rate_max=u.vehicle_params.steer_rate_max,
+        ))
         trajectory = None
         if keep_trajectory:
             trajectory = trajectory_record(seed, {"ego": (trace.x, trace.y)}, layout_record(u.scenario))
@@ -314,7 +317,10 @@ def _formation_play(env_id: str, source: PolicySource, seed: int, keep_trajector
                 terminated=rec["terminated"][a], truncated=rec["truncated"][a],
             )
             traces[a] = trace
-            per_agent.append(episode_metrics(trace, env.control_period, env.vehicle_params.wheelbase, env.safety_margin))
+            per_agent.append(episode_metrics(
+                trace, env.control_period, env.vehicle_params.wheelbase, env.safety_margin,
+                steer_rate_max=env.vehicle_params.steer_rate_max,
+            ))
         metrics: dict[str, float] = {}
         for name in per_agent[0]:
             values = [m[name] for m in per_agent]

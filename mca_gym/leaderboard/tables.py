@@ -10,12 +10,20 @@ Composite score (the rows' order), for an entry E compared with the reference en
   RMS and lateral-jerk RMS (smoothness), switch distance (tracking), minimal clearance
   (safety) and time to complete (efficiency). Formation: steering-rate RMS, lateral-jerk RMS,
   formation-error RMS and minimal clearance.
-* x_k(E) and x_k(R): IQM of metric k over the runs x episodes of E, and over R's episodes on
-  E's seeds.
+* x_k(E) and x_k(R): IQM of metric k. For the safety and efficiency metrics (minimal
+  clearance, time to complete) over the runs x episodes of E, and over R's episodes on E's
+  seeds. For the smoothness and tracking metrics (:data:`COMPLETED_ONLY`) over the *paired
+  completed* episodes only: E's successful episodes on the layouts R also completed, against
+  R's episodes on those layouts. A policy that stands still or times out is then neither
+  smooth nor precise by default; it is compared where it drove the whole course, and
+  a policy with no such episode gets q_k = 0.
 * q_k = x_k(R) / x_k(E) when lower is better, x_k(E) / x_k(R) when higher is better, so the
   reference has q_k = 1 and q_k > 1 means better than the reference; q_k = 1 when both are
   equal, 2 when E's value is 0 where lower is better, 0 when E's value is undefined (NaN).
 * Terms whose reference value is undefined or not positive are left out of the mean.
+
+The README cells follow the same rule: a smoothness or tracking cell is the statistic over the
+entry's completed episodes, and its ratio (×) the paired one; other cells are over all episodes.
 
 The reference scores exactly its own success rate; a policy that never succeeds scores 0
 however smooth it is; no single metric can add more than 2/K of the mean (the cap). There is
@@ -34,6 +42,23 @@ from mca_gym.metrics import METRICS
 
 #: Cap of each reference-normalized term of the composite score.
 RATIO_CAP = 2.0
+
+#: Smoothness and tracking metrics: shown over completed episodes, compared on paired completed
+#: layouts (module docstring). Failed episodes (a timeout spent standing) would flatter them.
+COMPLETED_ONLY: frozenset[str] = frozenset(
+    {
+        "steering_rate_rms_rad_s",
+        "steering_at_limit_frac",
+        "lateral_jerk_rms_m_s3",
+        "curvature_rate_rms_1_m_s",
+        "action_smoothness",
+        "switch_distance_mean_m",
+        "switch_heading_error_mean_rad",
+        "target_line_distance_rms_m",
+        "formation_error_rms_m",
+        "formation_error_worst50_m",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -59,6 +84,7 @@ WAYPOINT_COLUMNS: tuple[Column, ...] = (
     Column("min_clearance_m", "min clearance (m)", "iqm"),
     Column("time_in_margin_frac", "time in margin", "iqm"),
     Column("steering_rate_rms_rad_s", "steering rate RMS (rad/s)", "iqm"),
+    Column("steering_at_limit_frac", "steering at rate limit", "iqm"),
     Column("lateral_jerk_rms_m_s3", "lateral jerk RMS (m/s³)", "iqm"),
     Column("action_smoothness", "action smoothness Sm", "iqm"),
     Column("switch_distance_mean_m", "switch distance (m)", "iqm"),
@@ -72,6 +98,7 @@ FORMATION_COLUMNS: tuple[Column, ...] = (
     Column("min_clearance_m", "min clearance (m)", "iqm"),
     Column("time_in_margin_frac", "time in margin", "iqm"),
     Column("steering_rate_rms_rad_s", "steering rate RMS (rad/s)", "iqm"),
+    Column("steering_at_limit_frac", "steering at rate limit", "iqm"),
     Column("lateral_jerk_rms_m_s3", "lateral jerk RMS (m/s³)", "iqm"),
     Column("action_smoothness", "action smoothness Sm", "iqm"),
 )
@@ -83,6 +110,7 @@ COLUMNS = WAYPOINT_COLUMNS
 COMPOSITE_BY_KIND: dict[str, tuple[str, ...]] = {
     "waypoint": (
         "steering_rate_rms_rad_s",
+        "steering_at_limit_frac",
         "lateral_jerk_rms_m_s3",
         "switch_distance_mean_m",
         "min_clearance_m",
@@ -90,6 +118,7 @@ COMPOSITE_BY_KIND: dict[str, tuple[str, ...]] = {
     ),
     "formation": (
         "steering_rate_rms_rad_s",
+        "steering_at_limit_frac",
         "lateral_jerk_rms_m_s3",
         "formation_error_rms_m",
         "min_clearance_m",
@@ -113,20 +142,58 @@ def composite_metrics_for(kind: str) -> tuple[str, ...]:
     return COMPOSITE_BY_KIND.get(kind, COMPOSITE_BY_KIND["waypoint"])
 
 
-def _values(entry: Mapping[str, Any], metric: str, seeds: set[int] | None = None) -> list[float]:
+def _completed(ep: Mapping[str, Any]) -> bool:
+    return (ep["metrics"].get("success") or 0.0) > 0.5
+
+
+def _values(
+    entry: Mapping[str, Any], metric: str, seeds: set[int] | None = None, completed: bool = False
+) -> list[float]:
     return [
         math.nan if ep["metrics"].get(metric) is None else float(ep["metrics"][metric])
         for ep in entry["episodes"]
-        if seeds is None or int(ep["seed"]) in seeds
+        if (seeds is None or int(ep["seed"]) in seeds) and (not completed or _completed(ep))
     ]
 
 
-def statistic(entry: Mapping[str, Any], metric: str, stat: str, seeds: set[int] | None = None) -> float:
-    """Mean or IQM of a metric over an entry's runs x episodes (only ``seeds`` if given)."""
-    values = _values(entry, metric, seeds)
+def statistic(
+    entry: Mapping[str, Any], metric: str, stat: str, seeds: set[int] | None = None, completed: bool = False
+) -> float:
+    """Mean or IQM of a metric over an entry's runs x episodes (only ``seeds`` if given, only the
+    successful episodes if ``completed``)."""
+    values = _values(entry, metric, seeds, completed)
     if not values:
         return math.nan
     return aggregate_mean(values) if stat == "mean" else aggregate_iqm(values)
+
+
+def completed_seeds(entry: Mapping[str, Any]) -> set[int]:
+    """Layout seeds on which an entry completed at least one episode."""
+    return {int(ep["seed"]) for ep in entry["episodes"] if _completed(ep)}
+
+
+def paired_statistics(
+    entry: Mapping[str, Any], reference: Mapping[str, Any], metric: str, stat: str
+) -> tuple[float, float]:
+    """(x(E), x(R)) of a metric over the paired completed episodes: E's successful episodes on
+    layouts R completed, and R's successful episodes on the layouts where E has one."""
+    seeds = completed_seeds(entry) & completed_seeds(reference)
+    if not seeds:
+        return math.nan, math.nan
+    return (
+        statistic(entry, metric, stat, seeds, completed=True),
+        statistic(reference, metric, stat, seeds, completed=True),
+    )
+
+
+def compared(
+    entry: Mapping[str, Any], reference: Mapping[str, Any], metric: str, stat: str
+) -> tuple[float, float]:
+    """(x(E), x(R)) as the composite score and the ratio column compare them (module docstring)."""
+    if metric in COMPLETED_ONLY:
+        return paired_statistics(entry, reference, metric, stat)
+    seeds = {int(s) for s in entry["suite"]["seeds"]}
+    return statistic(entry, metric, stat), statistic(reference, metric, stat, seeds)
 
 
 def covers(reference: Mapping[str, Any], entry: Mapping[str, Any]) -> bool:
@@ -153,13 +220,14 @@ def composite_score(entry: Mapping[str, Any], reference: Mapping[str, Any] | Non
     """The composite score of the module docstring; None without a covering reference."""
     if reference is None or not covers(reference, entry):
         return None
-    seeds = {int(s) for s in entry["suite"]["seeds"]}
     sr = statistic(entry, "success", "mean")
+    ref_seeds = {int(s) for s in entry["suite"]["seeds"]}
     terms = []
     for metric in composite_metrics_for(kind_of(entry)):
-        q = normalized_term(
-            statistic(entry, metric, "iqm"), statistic(reference, metric, "iqm", seeds), bool(METRICS[metric].lower_is_better)
-        )
+        x, ref = compared(entry, reference, metric, "iqm")
+        if metric in COMPLETED_ONLY and math.isnan(ref):  # no paired layout: E never completed one
+            ref = statistic(reference, metric, "iqm", ref_seeds, completed=True)
+        q = normalized_term(x, ref, bool(METRICS[metric].lower_is_better))
         if q is not None:
             terms.append(q)
     if math.isnan(sr) or not terms:
@@ -184,11 +252,12 @@ def _fmt(x: float) -> str:
 
 
 def cell(entry: Mapping[str, Any], column: Column, reference: Mapping[str, Any] | None) -> str:
-    """``value (×ratio)``: the entry's statistic and its ratio to the reference's on its seeds."""
-    x = statistic(entry, column.metric, column.stat)
+    """``value (×ratio)``: the entry's statistic (over its completed episodes for the metrics of
+    :data:`COMPLETED_ONLY`) and its ratio to the reference's (paired, see the module docstring)."""
+    x = statistic(entry, column.metric, column.stat, completed=column.metric in COMPLETED_ONLY)
     text = _fmt(x)
     if reference is not None and covers(reference, entry):
-        ref = statistic(reference, column.metric, column.stat, {int(s) for s in entry["suite"]["seeds"]})
+        x, ref = compared(entry, reference, column.metric, column.stat)
         if not math.isnan(x) and not math.isnan(ref) and ref != 0:
             text += f" (×{x / ref:.2f})"
         elif x == ref:
