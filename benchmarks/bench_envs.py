@@ -6,8 +6,13 @@ Figures:
 - env steps per second with uniformly random actions, in one process, for every registered
   MCAWaypoint variant built by ``gym.make`` (with its default wrappers), and in a Gymnasium
   ``SyncVectorEnv`` of 4 copies (steps of all copies counted);
+- CartPole-v1 in the same process, as the yardstick: every figure is also printed as CartPole's
+  rate divided by it (how many CartPole steps one step costs);
 - PettingZoo ``formation_v0`` parallel-env steps per second (one step moves every vehicle) with
-  2, 5 and 10 followers;
+  2, 5 and 10 followers, beside MPE2 ``simple_spread`` with as many agents as formation_v0 has
+  vehicles (3, 6, 11), random actions, resets included. MPE2 is optional: ``pip install --no-deps
+  mpe2`` (its ``pygame-ce`` requirement would overwrite the ``pygame`` that mca_gym renders with;
+  scipy, its other requirement, is in the dev extra); without it that column reads "-";
 - the analytic ``MCAPolicy.predict`` cost on one observation, in microseconds (median over
   observations recorded along MCAWaypoint-v0 episodes driven by the policy itself).
 
@@ -69,6 +74,46 @@ def vector_rate(env_id: str, n_envs: int, steps: int, repeats: int) -> float:
     return median_rate(run, repeats)
 
 
+def cartpole_rate(steps: int, repeats: int) -> float:
+    """Steps per second of CartPole-v1 (``gym.make`` defaults) with random actions, resets included."""
+    env = gym.make("CartPole-v1")
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, 2, steps).tolist()
+
+    def run() -> int:
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        return steps
+
+    return median_rate(run, repeats)
+
+
+def simple_spread_rate(n_agents: int, steps: int, repeats: int) -> float | None:
+    """Parallel-env steps per second of MPE2 ``simple_spread`` (continuous actions), None without mpe2."""
+    try:
+        from mpe2 import simple_spread_v4 as simple_spread
+    except ImportError:
+        try:
+            from mpe2 import simple_spread_v3 as simple_spread
+        except ImportError:
+            return None
+    env = simple_spread.parallel_env(N=n_agents, continuous_actions=True)
+    env.reset(seed=0)
+    space = env.action_space(env.possible_agents[0])
+    actions = np.random.default_rng(0).uniform(space.low, space.high, (steps, n_agents) + space.shape).astype(np.float32)
+
+    def run() -> int:
+        for a in actions:
+            env.step({agent: a[i] for i, agent in enumerate(env.agents)})
+            if not env.agents:
+                env.reset()
+        return steps
+
+    return median_rate(run, repeats)
+
+
 def formation_rate(n_followers: int, steps: int, repeats: int) -> float:
     """Parallel-env steps per second of formation_v0 with random follower actions."""
     from mca_gym.envs import formation_v0
@@ -121,16 +166,25 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="runs per figure (the median is printed)")
     args = parser.parse_args()
     print(f"mca_gym {mca_gym.__version__}: median of {args.repeats} runs of {args.steps} steps")
-    print(f"{'env':28s} {'steps/s':>10s} {'vector x4 steps/s':>18s}")
+    cartpole = cartpole_rate(4 * args.steps, args.repeats)
+    print(f"{'CartPole-v1':28s} {cartpole:10.0f} {'':18s} {'x1.0':>12s}")
+    print(f"{'env':28s} {'steps/s':>10s} {'vector x4 steps/s':>18s} {'CartPole / it':>12s}")
     for env_id in sorted(WAYPOINT_VARIANTS):
         single = env_rate(env_id, args.steps, args.repeats)
         vec = vector_rate(env_id, 4, args.steps, args.repeats)
-        print(f"{env_id:28s} {single:10.0f} {vec:18.0f}")
+        print(f"{env_id:28s} {single:10.0f} {vec:18.0f} {f'x{cartpole / single:.1f}':>12s}")
     flat = env_rate("MCAWaypoint-v0", args.steps, args.repeats, observation_format="flat")
-    print(f"{'MCAWaypoint-v0 (flat obs)':28s} {flat:10.0f}")
+    print(f"{'MCAWaypoint-v0 (flat obs)':28s} {flat:10.0f} {'':18s} {f'x{cartpole / flat:.1f}':>12s}")
+    print(f"{'parallel env':28s} {'steps/s':>10s} {'simple_spread':>18s} {'formation / it':>14s}")
     for n in (2, 5, 10):
         rate = formation_rate(n, args.steps, args.repeats)
-        print(f"{f'formation_v0, {n} followers':28s} {rate:10.0f}")
+        spread = simple_spread_rate(n + 1, args.steps, args.repeats)
+        label = f"formation_v0, {n} followers"
+        if spread is None:
+            print(f"{label:28s} {rate:10.0f} {'-':>18s} {'-':>14s}")
+        else:
+            spread_label = f"{spread:.0f} (N={n + 1})"
+            print(f"{label:28s} {rate:10.0f} {spread_label:>18s} {f'x{rate / spread:.2f}':>14s}")
     print(f"MCAPolicy.predict, one observation: {predict_cost_us(2000, args.repeats):.1f} us (median)")
 
 

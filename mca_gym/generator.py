@@ -24,6 +24,7 @@ a test pins a hash of the generated test layouts (tests/test_generator.py), so t
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -158,11 +159,24 @@ def _road_walls(anchors: np.ndarray, width: float) -> list[tuple[tuple[float, fl
     return walls
 
 
+LAYOUT_CACHE_SIZE = 1024
+"""Generated layouts kept in memory (least recently used dropped first): a layout played again
+(the validation and test suites, ``options={"layout_seed": s}``) is not generated again."""
+
+
 def generate_scenario(layout_seed: int, difficulty: str = "cluttered", params: VehicleParams | None = None) -> Scenario:
-    """The layout of ``layout_seed`` at a difficulty level (see the module docstring)."""
+    """The layout of ``layout_seed`` at a difficulty level (see the module docstring).
+
+    Layouts are immutable and cached (:data:`LAYOUT_CACHE_SIZE`): the same arguments return
+    the same :class:`Scenario` object.
+    """
     if difficulty not in DIFFICULTIES:
         raise ValueError(f"unknown difficulty {difficulty!r}; known: {list(DIFFICULTIES)}")
-    params = params or VehicleParams()
+    return _generate_cached(int(layout_seed), difficulty, params or VehicleParams())
+
+
+@functools.lru_cache(maxsize=LAYOUT_CACHE_SIZE)
+def _generate_cached(layout_seed: int, difficulty: str, params: VehicleParams) -> Scenario:
     rng = np.random.default_rng([int(layout_seed), DIFFICULTIES.index(difficulty)])
     n_wp = int(rng.integers(4, 7))
     start, pts = _waypoint_path(rng, n_wp)

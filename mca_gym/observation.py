@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Mapping
 import numpy as np
 from gymnasium import spaces
 
-from mca_gym.sensors import nearest_obstacles
+from mca_gym.sensors import obstacle_offsets, rank_obstacles
 
 if TYPE_CHECKING:
     from mca_gym.sensors import Lidar
@@ -92,6 +92,11 @@ class ObservationLayout:
         return out
 
     @cached_property
+    def _views(self) -> list[tuple[str, slice, tuple[int, ...] | None]]:
+        """(name, slice, shape or None for a 1-D field) of every field, for :meth:`unflatten`."""
+        return [(name, self.slices[name], shape if len(shape) > 1 else None) for name, shape, _, _ in self.fields()]
+
+    @cached_property
     def size(self) -> int:
         """Length of the flat vector."""
         return sum(int(np.prod(shape)) for _, shape, _, _ in self.fields())
@@ -118,6 +123,8 @@ class ObservationLayout:
         arr = np.asarray(flat)
         if arr.shape[-1] != self.size:
             raise ValueError(f"flat observation must have last dimension {self.size}, got shape {arr.shape}")
+        if arr.ndim == 1:  # one observation (every env step): slices, reshaped only where 2-D
+            return {name: arr[sl] if shape is None else arr[sl].reshape(shape) for name, sl, shape in self._views}
         batch = arr.shape[:-1]
         slices = self.slices
         return {name: arr[..., slices[name]].reshape(batch + shape) for name, shape, _, _ in self._fields}
@@ -133,44 +140,54 @@ class ObservationLayout:
 
 
 def fill_obstacles(
-    flat: np.ndarray, sl: dict[str, slice], world: "World", x: float, y: float, c: float, s: float, theta: float, k: int
+    flat: np.ndarray, sl: dict[str, slice], world: "World", x: float, y: float, c: float, s: float, theta: float, k: int,
+    rel: np.ndarray | None = None, score: np.ndarray | None = None,
 ) -> None:
     """Write the ``obstacles`` rows and ``obstacle_mask`` of the k nearest ellipses seen from (x, y, theta).
 
     ``c`` and ``s`` are cos(theta) and sin(theta); ``flat`` must hold zeros in those fields.
+    ``rel`` and ``score`` are :func:`mca_gym.sensors.obstacle_offsets` at (x, y) if already known.
     """
-    idx = nearest_obstacles(world, x, y, k)
-    n = len(idx)
-    if not n:
+    if not world.n_obstacles or k <= 0:
         return
-    rel = world.obstacle_centers[idx] - (x, y)
-    vel = world.obstacle_velocities[idx]
+    if rel is None or score is None:
+        rel, score = obstacle_offsets(world, x, y)
+    idx = rank_obstacles(score, k)
+    n = len(idx)
     ang = 2.0 * (world.obstacle_angles[idx] - theta)
-    ob = flat[sl["obstacles"]].reshape(k, 8)
-    ob[:n, 0] = c * rel[:, 0] + s * rel[:, 1]
-    ob[:n, 1] = -s * rel[:, 0] + c * rel[:, 1]
-    ob[:n, 2] = np.cos(ang)
-    ob[:n, 3] = np.sin(ang)
-    ob[:n, 4:6] = world.obstacle_axes[idx]
-    ob[:n, 6] = c * vel[:, 0] + s * vel[:, 1]
-    ob[:n, 7] = -s * vel[:, 0] + c * vel[:, 1]
-    flat[sl["obstacle_mask"]][:n] = 1.0
+    rows: list[float] = []
+    rel_rows = rel.tolist()
+    # One row per obstacle, in plain floats (a handful of rows: cheaper than numpy calls); the
+    # rotation into the ego frame is x' = c x + s y, y' = -s x + c y, for the centre and the velocity.
+    for j, cos2, sin2 in zip(idx.tolist(), np.cos(ang).tolist(), np.sin(ang).tolist()):
+        rx, ry = rel_rows[j]
+        vx, vy, a, b = world.obstacle_rows[j]
+        rows += (c * rx + s * ry, c * ry - s * rx, cos2, sin2, a, b, c * vx + s * vy, c * vy - s * vx)
+    start = sl["obstacles"].start
+    flat[start : start + 8 * n] = rows
+    start = sl["obstacle_mask"].start
+    flat[start : start + n] = 1.0
 
 
 def fill_waypoint_observation(
     flat: np.ndarray, sl: dict[str, slice], world: "World", task: "WaypointTask", lidar: "Lidar", k: int
 ) -> np.ndarray:
-    """Fill ``flat`` (zeros, MCAWaypoint's :class:`ObservationLayout`) for vehicle 0; return its lidar scan."""
+    """Fill ``flat`` (zeros, MCAWaypoint's :class:`ObservationLayout`) for vehicle 0; return its lidar scan.
+
+    One pass of geometry (:func:`mca_gym.sensors.obstacle_offsets`) serves the obstacle rows and the lidar.
+    """
     s = world.vehicles[0]
     c, sn = math.cos(s.theta), math.sin(s.theta)
-    flat[sl["ego"]] = (s.v, s.gamma)
-    for key, offset in (("waypoint", 0), ("next_waypoint", 1)):
+    head = [s.v, s.gamma]  # ego, waypoint, next_waypoint and is_final lie one after the other
+    for offset in (0, 1):
         tx, ty, tth, tv = task.target(offset)
         dx, dy = tx - s.x, ty - s.y
         rel = tth - s.theta
-        flat[sl[key]] = (c * dx + sn * dy, -sn * dx + c * dy, math.cos(rel), math.sin(rel), tv)
-    flat[sl["is_final"]] = 1.0 if task.is_final else 0.0
-    fill_obstacles(flat, sl, world, s.x, s.y, c, sn, s.theta, k)
-    scan = lidar.scan(world, 0)
+        head += (c * dx + sn * dy, -sn * dx + c * dy, math.cos(rel), math.sin(rel), tv)
+    head.append(1.0 if task.is_final else 0.0)
+    flat[: sl["is_final"].stop] = head
+    rel_o, score = obstacle_offsets(world, s.x, s.y)
+    fill_obstacles(flat, sl, world, s.x, s.y, c, sn, s.theta, k, rel_o, score)
+    scan = lidar.scan_from(world, 0, rel_o, score)
     flat[sl["lidar"]] = scan
     return scan

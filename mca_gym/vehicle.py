@@ -89,12 +89,19 @@ def rate_limit(current: float, command: float, max_rate: float, dt: float) -> fl
     return command
 
 
+_FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 def validate_action(action: object) -> np.ndarray:
     """Return the action as a float array of shape (2,), clipped to [-1, 1].
 
     Raises:
         ValueError: if the action does not have two elements or holds NaN or inf.
     """
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _FAST_DTYPES:
+        a0, a1 = action.tolist()  # the common case, without numpy's per-call overhead (same values)
+        if math.isfinite(a0) and math.isfinite(a1):
+            return np.array((min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)))
     try:
         arr = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError) as exc:

@@ -15,6 +15,7 @@ advanced with the same constant velocities as their pymunk bodies.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -31,6 +32,12 @@ ELLIPSE_VERTICES = 64
 CLEARANCE_CAP = 100.0
 """Clearance reported when nothing lies within this distance, in m."""
 
+CONTACT_SLACK = 1e-3
+"""Clearance (m) above which :meth:`World.contact` skips pymunk's contact query (none can be found)."""
+
+_set_position = pymunk.Body.position.fset
+_set_angle = pymunk.Body.angle.fset
+
 
 @dataclass
 class VehicleState:
@@ -45,21 +52,28 @@ class VehicleState:
     gamma_cmd: float = 0.0
 
 
-def ellipse_polygon(axes: tuple[float, float], angle: float, n: int = ELLIPSE_VERTICES) -> list[tuple[float, float]]:
+@functools.lru_cache(maxsize=8)
+def _unit_circle(n: int) -> tuple[tuple[float, float], ...]:
+    """(cos phi_i, sin phi_i) of phi_i = 2 pi i / n, the directions of a polygon's vertices."""
+    return tuple((math.cos(2.0 * math.pi * i / n), math.sin(2.0 * math.pi * i / n)) for i in range(n))
+
+
+@functools.lru_cache(maxsize=1024)
+def ellipse_polygon(axes: tuple[float, float], angle: float, n: int = ELLIPSE_VERTICES) -> tuple[tuple[float, float], ...]:
     """Vertices of a polygon that straddles the ellipse (centred at the origin), in m.
 
     The vertices of the inscribed polygon are scaled by 2 / (1 + cos(pi / n)), which splits the
-    polygon's deviation evenly between outside (vertices) and inside (edge midpoints).
+    polygon's deviation evenly between outside (vertices) and inside (edge midpoints). Results
+    are cached (a layout played again builds its shapes from the same vertices).
     """
     grow = 2.0 / (1.0 + math.cos(math.pi / n))
     a, b = axes[0] * grow, axes[1] * grow
     c, s = math.cos(angle), math.sin(angle)
     pts = []
-    for i in range(n):
-        phi = 2.0 * math.pi * i / n
-        lx, ly = a * math.cos(phi), b * math.sin(phi)
+    for cos_phi, sin_phi in _unit_circle(n):
+        lx, ly = a * cos_phi, b * sin_phi
         pts.append((c * lx - s * ly, s * lx + c * ly))
-    return pts
+    return tuple(pts)
 
 
 class World:
@@ -94,6 +108,20 @@ class World:
         self.wall_box_min = self.walls.min(axis=1)
         """Lower corner of each wall's bounding box, (M, 2), in m."""
         self.wall_box_max = self.walls.max(axis=1)
+        # What the sensors read of the static geometry, computed once per world: each ellipse's
+        # rotation rows and semi-axes stacked (7, N), each wall's start and edge vector.
+        self.ellipse_table = np.vstack(
+            [self.obstacle_cos, -self.obstacle_sin, self.obstacle_sin, self.obstacle_cos,
+             self.obstacle_axes.T, self.obstacle_angles[None, :]]
+        ).reshape(7, n_obs)
+        """Rows cos, -sin, sin, cos of Omega, then a, b, Omega of every obstacle (read by the lidar)."""
+        self.wall_starts = self.walls[:, 0, :, None]
+        """(M, 2, 1) first end of every wall, in m."""
+        self.wall_edges = self.walls[:, 1, :, None] - self.walls[:, 0, :, None]
+        """(M, 2, 1) vector from each wall's first end to its second, in m."""
+        self._wall_reach: dict[float, list[tuple[float, float, float, float]]] = {}
+        self.obstacle_rows = [tuple(r) for r in np.hstack([self.obstacle_velocities, self.obstacle_axes]).tolist()]
+        """(vx, vy, a, b) of every obstacle as plain floats (read by the map sensor)."""
         static = self.space.static_body
         for ob in obstacles:
             verts = ellipse_polygon(ob.axes, ob.angle)
@@ -148,25 +176,44 @@ class World:
         """
         p = self.params
         dt = self.control_period / self.n_substeps
-        for state, (v_cmd, gamma_cmd) in zip(self.vehicles, commands):
+        vehicles = self.vehicles
+        for state, (v_cmd, gamma_cmd) in zip(vehicles, commands):
             state.v_cmd = min(max(v_cmd, p.v_min), p.v_max)
             state.gamma_cmd = min(max(gamma_cmd, -p.gamma_max), p.gamma_max)
-        for _ in range(self.n_substeps):
-            for state, body in zip(self.vehicles, self._bodies):
+        moving = len(self._moving) > 0
+        last = self.n_substeps - 1
+        for k in range(self.n_substeps):
+            for state in vehicles:
                 state.v = rate_limit(state.v, state.v_cmd, p.accel_max, dt)
                 state.gamma = rate_limit(state.gamma, state.gamma_cmd, p.steer_rate_max, dt)
                 state.x, state.y, state.theta = integrate_arc(
                     state.x, state.y, state.theta, state.v, state.gamma, p.wheelbase, dt
                 )
-                body.position = (state.x, state.y)
-                body.angle = state.theta
-            self.space.step(dt)
-        if len(self._moving):
+            # Kinematic bodies meet no impulses, and nothing queries the space between substeps:
+            # the vehicles' bodies need their pose only before the last pymunk step, and the
+            # earlier steps only move the moving obstacles' bodies (none: nothing to step).
+            if k == last:
+                for state, body in zip(vehicles, self._bodies):
+                    _set_position(body, (state.x, state.y))
+                    _set_angle(body, state.theta)
+                self.space.step(dt)
+            elif moving:
+                self.space.step(dt)
+        if moving:
             self.obstacle_centers[self._moving] += self.obstacle_velocities[self._moving] * self.control_period
         self.time += self.control_period
-        for state, trail in zip(self.vehicles, self.trails):
+        for state, trail in zip(vehicles, self.trails):
             state.theta = math.atan2(math.sin(state.theta), math.cos(state.theta))
             trail.append((state.x, state.y))
+
+    def wall_reach(self, max_range: float) -> list[tuple[float, float, float, float]]:
+        """Each wall's bounding box grown by ``max_range``: (x_lo, y_lo, x_hi, y_hi), in m (cached)."""
+        boxes = self._wall_reach.get(max_range)
+        if boxes is None:
+            lo, hi = self.wall_box_min - max_range, self.wall_box_max + max_range
+            boxes = [(float(a[0]), float(a[1]), float(b[0]), float(b[1])) for a, b in zip(lo, hi)]
+            self._wall_reach[max_range] = boxes
+        return boxes
 
     def collision(self, i: int = 0) -> bool:
         """Whether vehicle ``i``'s circle touches an obstacle, a wall or another vehicle (pymunk query)."""
@@ -182,3 +229,15 @@ class World:
         if info is None:
             return CLEARANCE_CAP
         return info.distance - self.params.radius
+
+    def contact(self, i: int = 0) -> tuple[bool, float]:
+        """``(collision(i), clearance(i))``, with the contact query only where a contact is possible.
+
+        pymunk reports a contact only where its collision test finds the shapes within R_R of the
+        centre, and that distance is never below the exact one of the point query: with a
+        clearance above :data:`CONTACT_SLACK` there is none to look for.
+        """
+        clearance = self.clearance(i)
+        if clearance > CONTACT_SLACK:
+            return False, clearance
+        return self.collision(i), clearance

@@ -184,8 +184,7 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         self._elapsed_steps += 1
         d_after = math.hypot(task.target()[0] - state.x, task.target()[1] - state.y)
         event = task.update(state.x, state.y, state.theta)
-        collision = world.collision(0)
-        clearance = world.clearance(0)
+        collision, clearance = world.contact(0)
         success = task.done
         terms = waypoint_reward_terms(
             d_before, d_after, event is not None, success, collision,
@@ -237,7 +236,7 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         self.last_lidar = fill_waypoint_observation(
             flat, self._slices, self.world, self.task, self.lidar, self.sensor_config.n_obstacles
         )
-        np.clip(flat, self._obs_low, self._obs_high, out=flat)
+        flat.clip(self._obs_low, self._obs_high, out=flat)
         if self.observation_format == "flat":
             return flat
         return self.observation_layout.unflatten(flat)
