@@ -6,7 +6,7 @@
 # several GB. MCA_TORCH_SPEC overrides what is installed (for example "torch" for your own
 # build); elsewhere, PIP_EXTRA_INDEX_URL=https://download.pytorch.org/whl/cpu gives CPU wheels.
 # MCA_EXTRAS picks the extras (default "dev"; "dev,video" adds what RecordVideo needs, and
-# "dev,ray" Ray/RLlib, whose exact gymnasium pin then replaces the one of constraints.txt).
+# "dev,ray" Ray/RLlib), pinned by the same file.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python_bin=${PYTHON:-python3}
@@ -21,14 +21,7 @@ else
   say "1/4 creating .venv with $("$python_bin" --version 2>&1)"
   "$python_bin" -m venv .venv
 fi
-constraints=constraints.txt
-case ",$extras," in
-  *,ray,*)  # RLlib pins its own gymnasium release: keep every other pin
-    constraints=$(mktemp)
-    trap 'rm -f "$constraints"' EXIT
-    grep -v -i '^gymnasium==' constraints.txt > "$constraints" ;;
-esac
-pip=(.venv/bin/python -m pip install -qq -c "$constraints")
+pip=(.venv/bin/python -m pip install -qq -c constraints.txt)
 if .venv/bin/python -c "import torch" 2>/dev/null; then
   say "2/4 torch $(.venv/bin/python -c 'import torch; print(torch.__version__)') already installed"
 else

@@ -49,18 +49,29 @@ def test_the_default_setup_installs_no_ray():
     assert "moviepy" in _closure("video", extras)  # what gymnasium's RecordVideo needs
 
 
-def test_constraints_pin_every_package_of_the_default_and_video_setup():
+def test_constraints_pin_every_package_of_every_extra():
     project, pins = _project(), _pins()
-    wanted = {_name(r) for r in project["dependencies"]} | _closure("dev", project["optional-dependencies"])
-    wanted |= _closure("video", project["optional-dependencies"])
+    wanted = {_name(r) for r in project["dependencies"]}
+    for extra in project["optional-dependencies"]:
+        wanted |= _closure(extra, project["optional-dependencies"])
     wanted -= {"torch"}  # setup.sh installs it first from MCA_TORCH_SPEC (torch==2.13.0 by default)
     assert wanted <= set(pins), f"not pinned: {sorted(wanted - set(pins))}"
-    assert "torch" not in pins and "ray" not in pins and "mca-gym" not in pins
+    assert "torch" not in pins and "mca-gym" not in pins
+
+
+def test_the_pinned_gymnasium_is_the_one_rllib_and_the_shipped_rl_entries_need():
+    """RLlib requires one exact gymnasium; with the same pin everywhere, no extra moves it."""
+    import json
+
+    pins = _pins()
+    rl_entries = [ROOT / "leaderboards" / "MCAWaypoint-v0" / "ppo.json", ROOT / "leaderboards" / "formation_v0" / "ppo.json"]
+    for path in rl_entries:
+        assert json.loads(path.read_text(encoding="utf-8"))["versions"]["gymnasium"] == pins["gymnasium"], path.name
 
 
 def test_setup_installs_with_the_constraints_and_ci_runs_the_extras_tests():
     setup = (ROOT / "scripts" / "setup.sh").read_text(encoding="utf-8")
-    assert "-c \"$constraints\"" in setup and "constraints=constraints.txt" in setup
+    assert "pip install -qq -c constraints.txt" in setup
     assert "torch==2.13.0" in setup
     ci = [line for line in (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines() if not line.startswith("#")]
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
