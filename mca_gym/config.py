@@ -7,11 +7,20 @@ which rejects unknown keys by name.
 from __future__ import annotations
 
 import dataclasses
-import math
+import numbers
 from dataclasses import dataclass
 from typing import Any, Mapping, TypeVar
 
+from mca_gym.validation import check_integer, check_keys, check_number
+
 T = TypeVar("T")
+
+MAX_RAYS = 3600
+"""Most lidar rays (one every 0.1 degree)."""
+MAX_MAP_OBSTACLES = 100
+"""Most obstacle ellipses K the map sensor may report."""
+MAX_SENSOR_RANGE = 100.0
+"""Longest lidar range, in m."""
 
 
 @dataclass(frozen=True)
@@ -26,12 +35,9 @@ class SensorConfig:
     """K, how many nearest obstacle ellipses the map sensor reports."""
 
     def __post_init__(self) -> None:
-        if int(self.n_rays) != self.n_rays or self.n_rays < 1:
-            raise ValueError(f"SensorConfig.n_rays must be a positive integer, got {self.n_rays!r}")
-        if int(self.n_obstacles) != self.n_obstacles or self.n_obstacles < 1:
-            raise ValueError(f"SensorConfig.n_obstacles must be a positive integer, got {self.n_obstacles!r}")
-        if not (math.isfinite(self.max_range) and self.max_range > 0):
-            raise ValueError(f"SensorConfig.max_range must be positive, got {self.max_range!r}")
+        check_integer(self.n_rays, "SensorConfig.n_rays", 1, MAX_RAYS)
+        check_integer(self.n_obstacles, "SensorConfig.n_obstacles", 1, MAX_MAP_OBSTACLES)
+        check_number(self.max_range, "SensorConfig.max_range", 0.0, MAX_SENSOR_RANGE, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -56,9 +62,7 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if not math.isfinite(value):
-                raise ValueError(f"RewardWeights.{f.name} must be finite, got {value!r}")
+            check_number(getattr(self, f.name), f"RewardWeights.{f.name}")
 
 
 def waypoint_reward_terms(
@@ -91,15 +95,21 @@ def waypoint_reward_terms(
 
 
 def from_mapping(cls: type[T], value: T | Mapping[str, Any] | None, what: str) -> T:
-    """``cls(**value)`` for a dict, ``cls()`` for None, or the instance itself; unknown keys raise ValueError."""
+    """``cls(**value)`` for a dict, ``cls()`` for None, or the instance itself.
+
+    Unknown or non-string keys, and a value that is not a finite number for a numeric field,
+    raise ValueError naming ``what.key``; ``cls`` itself checks the ranges.
+    """
     if value is None:
         return cls()
     if isinstance(value, cls):
         return value
     if not isinstance(value, Mapping):
         raise ValueError(f"{what} must be a dict or a {cls.__name__}, got {type(value).__name__}")
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = set(value) - names
-    if unknown:
-        raise ValueError(f"unknown {what} key(s) {sorted(unknown)}; allowed: {sorted(names)}")
+    defaults = {f.name: f.default for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    check_keys(value, what, defaults)
+    for name, given in value.items():
+        default = defaults[name]
+        if isinstance(default, numbers.Real) and not isinstance(default, bool):
+            check_number(given, f"{what}.{name}")  # a str or None would raise TypeError inside cls
     return cls(**value)

@@ -25,11 +25,14 @@ null (no shape switching). ``follower_starts`` left out means "at the initial no
 like the leader" (or, in platoon mode, in a column behind the leader: see
 :func:`default_follower_starts`).
 
-Validation is that of :func:`mca_gym.scenario.parse_scenario` for the leader's keys, and:
-unknown keys, shapes with different follower counts, non-finite nodes, two nodes of one shape
-(or a node and the leader) closer than a vehicle diameter, an initial or narrow shape that is
-not defined, and follower starts that overlap an obstacle, a wall, the leader or each other all
-raise ValueError naming the field.
+Validation is that of :func:`mca_gym.scenario.parse_scenario` for the leader's keys (with its
+ranges), and: unknown keys, shapes with different follower counts, nodes that are not finite or
+lie beyond ``NODE_BOUND`` (|h|, |l| <= 100 m), more than ``MAX_FOLLOWERS`` (100) followers or
+``MAX_SHAPES`` (100) shapes, a leader path longer than ``MAX_PATH_LENGTH`` (10 km), two nodes of
+one shape (or a node and the leader) closer than a vehicle diameter, an initial or narrow shape
+that is not defined, follower starts outside the position and angle ranges, and follower
+starts that overlap an obstacle, a wall, the leader or each other all raise ValueError naming
+the field.
 
 :func:`generate_formation_scenario` draws layouts from ``numpy.random.default_rng`` of the
 layout seed alone; the seed suites are those of :data:`mca_gym.generator.SUITES`. Levels:
@@ -58,15 +61,19 @@ import numpy as np
 
 from mca_gym.formation import DEFAULT_SPACING, FORMATIONS, formation_nodes
 from mca_gym.generator import SUITES, _box_walls, _far_from_obstacles, _random_axes, suite_seeds
+from mca_gym.geometry import point_segment_distance
 from mca_gym.scenario import (
     Obstacle,
     Scenario,
+    _is_list,
+    _number,
+    _pose,
     _vector,
+    check_point_clear,
     parse_scenario,
-    point_ellipse_distance,
-    point_segment_distance,
     read_scenario_file,
 )
+from mca_gym.validation import check_integer, check_keys
 from mca_gym.vehicle import VehicleParams
 
 FormationScenarioSpec = Union[str, "os.PathLike[str]", Mapping[str, Any], "FormationScenario"]
@@ -98,6 +105,15 @@ ARENA_MARGIN = 10.0
 formation's half-width, in m."""
 AVERAGE_SPEED_FOR_LIMIT = 0.5
 """The generated time limit allows the path at this mean speed, plus 30 s, in m/s."""
+MAX_FOLLOWERS = 100
+"""Most followers in a formation."""
+MAX_SHAPES = 100
+"""Most shapes in ``formations``."""
+NODE_BOUND = 100.0
+"""Largest |h| and |l| of a node, in m."""
+MAX_PATH_LENGTH = 10_000.0
+"""Longest leader path (start to the final waypoint), in m: the reference path is sampled every
+0.25 m at reset (:data:`mca_gym.formation_task.PATH_SPACING`), so this bounds that work."""
 
 __all__ = [
     "FORMATION_DIFFICULTIES",
@@ -157,22 +173,20 @@ class FormationScenario:
 
 
 def _count(n_followers: Any) -> int:
-    if isinstance(n_followers, bool) or not isinstance(n_followers, (int, np.integer)) or n_followers < 1:
-        raise ValueError(f"n_followers must be an integer >= 1, got {n_followers!r}")
-    return int(n_followers)
+    return check_integer(n_followers, "n_followers", 1, MAX_FOLLOWERS)
 
 
 def _parse_formations(raw: Any, n: int | None, vehicle_radius: float | None) -> tuple:
-    if not isinstance(raw, Mapping) or not raw:
-        raise ValueError("scenario field formations must be a non-empty dict of name -> [[h, l], ...]")
+    if not isinstance(raw, Mapping) or not 1 <= len(raw) <= MAX_SHAPES:
+        raise ValueError(f"scenario field formations must be a dict of 1 to {MAX_SHAPES} entries name -> [[h, l], ...]")
     out = []
     for name, nodes in raw.items():
         where = f"formations.{name}"
         if not isinstance(name, str) or not name:
             raise ValueError(f"scenario field formations has a key that is not a non-empty string: {name!r}")
-        if not isinstance(nodes, (list, tuple, np.ndarray)) or len(nodes) == 0:
-            raise ValueError(f"scenario field {where} must be a non-empty list of [h, l] nodes")
-        parsed = tuple(_vector(node, 2, f"{where}[{k}]") for k, node in enumerate(nodes))
+        if not _is_list(nodes) or not 1 <= len(nodes) <= MAX_FOLLOWERS:
+            raise ValueError(f"scenario field {where} must be a list of 1 to {MAX_FOLLOWERS} [h, l] nodes")
+        parsed = tuple(_node(node, f"{where}[{k}]") for k, node in enumerate(nodes))
         if n is None:
             n = len(parsed)
         if len(parsed) != n:
@@ -190,6 +204,19 @@ def _parse_formations(raw: Any, n: int | None, vehicle_radius: float | None) -> 
     return tuple(out)
 
 
+def _node(value: Any, where: str) -> tuple[float, float]:
+    """(h, l) in m, each within NODE_BOUND."""
+    h, l = _vector(value, 2, where)
+    return _number(h, f"{where}[0]", -NODE_BOUND, NODE_BOUND), _number(l, f"{where}[1]", -NODE_BOUND, NODE_BOUND)
+
+
+def _check_path_length(leader: Scenario) -> None:
+    points = [leader.start[:2]] + [w[:2] for w in leader.waypoints]
+    length = sum(math.dist(p, q) for p, q in zip(points[:-1], points[1:]))
+    if length > MAX_PATH_LENGTH:
+        raise ValueError(f"scenario field waypoints: the leader's path is {length:g} m long, more than {MAX_PATH_LENGTH:g} m")
+
+
 def default_follower_starts(
     leader_start: Sequence[float], nodes: np.ndarray
 ) -> tuple[tuple[float, float, float], ...]:
@@ -205,12 +232,7 @@ def check_starts_clear(
     """Raise ValueError if a follower's circle overlaps an obstacle, a wall, the leader or another follower."""
     poses = [tuple(leader.start[:2])] + [tuple(p[:2]) for p in starts]
     for k, (x, y) in enumerate(poses[1:]):
-        for i, ob in enumerate(leader.obstacles):
-            if point_ellipse_distance(x, y, ob.center, ob.axes, ob.angle) < vehicle_radius:
-                raise ValueError(f"scenario field {where}[{k}] lies inside obstacles[{i}] (grown by the vehicle radius)")
-        for i, (p, q) in enumerate(leader.walls):
-            if point_segment_distance(x, y, p, q) < vehicle_radius:
-                raise ValueError(f"scenario field {where}[{k}] lies on walls[{i}] (within the vehicle radius)")
+        check_point_clear(x, y, enumerate(leader.obstacles), leader.walls, vehicle_radius, f"{where}[{k}]")
         for j in range(k + 1):
             if math.dist((x, y), poses[j]) < 2.0 * vehicle_radius:
                 other = "the leader's start" if j == 0 else f"{where}[{j - 1}]"
@@ -219,7 +241,7 @@ def check_starts_clear(
 
 def parse_formation_scenario(
     data: Mapping[str, Any], n_followers: int | None = None, vehicle_radius: float | None = None,
-    spacing: float | Sequence[float] = DEFAULT_SPACING,
+    spacing: float | Sequence[float] = DEFAULT_SPACING, v_max: float | None = None,
 ) -> FormationScenario:
     """Build and validate a :class:`FormationScenario` from a dict in the schema of this module.
 
@@ -229,22 +251,22 @@ def parse_formation_scenario(
         vehicle_radius: R_R in m; if given, starts must leave every vehicle clear and nodes be
             at least a vehicle diameter apart.
         spacing: (longitudinal, lateral) node spacing in m of the default shapes.
+        v_max: the vehicles' top speed in m/s; if given, it bounds the waypoints' v_T.
     Raises:
         ValueError: naming the first offending field.
     """
     if not isinstance(data, Mapping):
         raise ValueError(f"a formation scenario must be a dict (or a JSON file path), got {type(data).__name__}")
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise ValueError(f"unknown formation scenario key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+    check_keys(data, "formation scenario", _TOP_KEYS)
     n = None if n_followers is None else _count(n_followers)
-    leader = parse_scenario({k: v for k, v in data.items() if k in _LEADER_KEYS}, vehicle_radius)
+    leader = parse_scenario({k: v for k, v in data.items() if k in _LEADER_KEYS}, vehicle_radius, v_max)
+    _check_path_length(leader)
     raw_starts = data.get("follower_starts")
     starts = None
     if raw_starts is not None:
-        if not isinstance(raw_starts, (list, tuple, np.ndarray)) or len(raw_starts) == 0:
-            raise ValueError("scenario field follower_starts must be a non-empty list of [x, y, theta]")
-        starts = tuple(_vector(p, 3, f"follower_starts[{k}]") for k, p in enumerate(raw_starts))
+        if not _is_list(raw_starts) or not 1 <= len(raw_starts) <= MAX_FOLLOWERS:
+            raise ValueError(f"scenario field follower_starts must be a list of 1 to {MAX_FOLLOWERS} [x, y, theta]")
+        starts = tuple(_pose(p, f"follower_starts[{k}]") for k, p in enumerate(raw_starts))
         if n is not None and len(starts) != n:
             raise ValueError(f"scenario field follower_starts has {len(starts)} poses, expected n_followers = {n}")
         n = len(starts)
@@ -279,18 +301,18 @@ def parse_formation_scenario(
 
 def load_formation_scenario(
     spec: FormationScenarioSpec, n_followers: int | None = None, vehicle_radius: float | None = None,
-    spacing: float | Sequence[float] = DEFAULT_SPACING,
+    spacing: float | Sequence[float] = DEFAULT_SPACING, v_max: float | None = None,
 ) -> FormationScenario:
-    """A validated :class:`FormationScenario` from a JSON file path, a dict, or a FormationScenario."""
+    """A :class:`FormationScenario` from a JSON file path, a dict, or a FormationScenario, validated by
+    :func:`parse_formation_scenario`."""
     if isinstance(spec, FormationScenario):
         if n_followers is not None and spec.n_followers != _count(n_followers):
             raise ValueError(f"the scenario has {spec.n_followers} followers, expected n_followers = {n_followers}")
-        if vehicle_radius is not None and spec.follower_starts is not None:
-            check_starts_clear(spec.leader, spec.follower_starts, vehicle_radius)
+        parse_formation_scenario(spec.to_dict(), n_followers, vehicle_radius, spacing, v_max)
         return spec
     if isinstance(spec, (str, os.PathLike)):
-        return parse_formation_scenario(read_scenario_file(spec), n_followers, vehicle_radius, spacing)
-    return parse_formation_scenario(spec, n_followers, vehicle_radius, spacing)
+        return parse_formation_scenario(read_scenario_file(spec), n_followers, vehicle_radius, spacing, v_max)
+    return parse_formation_scenario(spec, n_followers, vehicle_radius, spacing, v_max)
 
 
 # --------------------------------------------------------------------------------- generator

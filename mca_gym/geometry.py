@@ -34,3 +34,54 @@ def to_frame(x: float, y: float, ox: float, oy: float, otheta: float) -> tuple[f
     dx, dy = x - ox, y - oy
     c, s = math.cos(otheta), math.sin(otheta)
     return c * dx + s * dy, -s * dx + c * dy
+
+
+def point_segment_distance(px: float, py: float, p: tuple[float, float], q: tuple[float, float]) -> float:
+    """Distance from the point (px, py) to the segment pq, in m (pq of nonzero length)."""
+    ux, uy = q[0] - p[0], q[1] - p[1]
+    t = ((px - p[0]) * ux + (py - p[1]) * uy) / (ux * ux + uy * uy)
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(px - (p[0] + t * ux), py - (p[1] + t * uy))
+
+
+def point_ellipse_distance(
+    px: float, py: float, center: tuple[float, float], axes: tuple[float, float], angle: float
+) -> float:
+    """Exact distance from the point (px, py) to the closed ellipse (h, k, a, b, Omega), in m (0 inside).
+
+    The point is taken to the ellipse's own frame and to its first quadrant; the nearest
+    boundary point is then the root of a monotone function of one variable, found by bisection
+    to machine precision (D. Eberly, "Distance from a point to an ellipse", 2013).
+    """
+    c, s = math.cos(angle), math.sin(angle)
+    dx, dy = px - center[0], py - center[1]
+    lx, ly = abs(c * dx + s * dy), abs(-s * dx + c * dy)
+    a, b = float(axes[0]), float(axes[1])
+    if a < b:  # the major axis along x
+        a, b, lx, ly = b, a, ly, lx
+    if (lx / a) ** 2 + (ly / b) ** 2 <= 1.0:
+        return 0.0
+    if ly == 0.0:  # on the major axis, outside: the nearest point is the vertex (a, 0)
+        return lx - a
+    if lx == 0.0:  # on the minor axis, outside: the nearest point is the co-vertex (0, b)
+        return ly - b
+    # The nearest point is (r0 z0 / (t + r0), z1 / (t + 1)) scaled by (b, b), where t > 0 is the
+    # root of g(t) = (r0 z0 / (t + r0))^2 + (z1 / (t + 1))^2 - 1, decreasing in t.
+    z0, z1 = lx / a, ly / b
+    r0 = (a / b) ** 2
+    n0 = r0 * z0
+    lo, hi = 0.0, math.hypot(n0, z1) - 1.0
+    t = hi
+    for _ in range(2000):
+        t = 0.5 * (lo + hi)
+        if t == lo or t == hi:
+            break
+        g = (n0 / (t + r0)) ** 2 + (z1 / (t + 1.0)) ** 2 - 1.0
+        if g > 0.0:
+            lo = t
+        elif g < 0.0:
+            hi = t
+        else:
+            break
+    nx, ny = r0 * lx / (t + r0), ly / (t + 1.0)
+    return math.hypot(nx - lx, ny - ly)

@@ -104,7 +104,7 @@ def validate_action(action: object) -> np.ndarray:
             return np.array((min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)))
     try:
         arr = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"action must be numeric with shape (2,), got {action!r}") from exc
     if arr.shape != (2,):
         raise ValueError(f"action must have shape (2,) = (speed, steering), got shape {arr.shape}")

@@ -93,6 +93,7 @@ from pettingzoo import ParallelEnv
 from mca_gym.config import RewardWeights, SensorConfig, from_mapping
 from mca_gym.formation_scenario import (
     FORMATION_DIFFICULTIES,
+    MAX_FOLLOWERS,
     FormationScenario,
     FormationScenarioSpec,
     check_starts_clear,
@@ -114,6 +115,7 @@ from mca_gym.observation import ObservationLayout, fill_waypoint_observation
 from mca_gym.rendering import RenderConfig, RenderingMixin
 from mca_gym.sensors import Lidar
 from mca_gym.vehicle import VehicleParams, action_to_command, validate_action
+from mca_gym.validation import check_env_numbers, check_integer, check_reset_options
 from mca_gym.world import World
 
 CONTROL_PERIOD = 0.1
@@ -162,8 +164,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         if unknown:
             allowed = sorted(n for n in inspect.signature(FormationParallelEnv.__init__).parameters if n not in ("self", "unknown"))
             raise ValueError(f"unknown argument(s) {sorted(unknown)}; allowed: {allowed}")
-        if isinstance(n_followers, bool) or not isinstance(n_followers, (int, np.integer)) or n_followers < 1:
-            raise ValueError(f"n_followers must be an integer >= 1, got {n_followers!r}")
+        n_followers = check_integer(n_followers, "n_followers", 1, MAX_FOLLOWERS)
         if mode not in MODES:
             raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
         if difficulty not in FORMATION_DIFFICULTIES:
@@ -182,12 +183,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
             raise ValueError("leader_policy must have a predict(observation, state, episode_start, deterministic) method")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if isinstance(safety_margin, bool) or not isinstance(safety_margin, (int, float)) or not (
-            math.isfinite(safety_margin) and safety_margin >= 0.0
-        ):
-            raise ValueError(f"safety_margin must be a number >= 0, got {safety_margin!r}")
-        if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
-            raise ValueError(f"n_substeps must be a positive integer, got {n_substeps!r}")
+        safety_margin, n_substeps = check_env_numbers(safety_margin, n_substeps)
         self.n_followers = int(n_followers)
         self.mode = mode
         self.difficulty = difficulty
@@ -278,29 +274,19 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
 
     # ---------------------------------------------------------------------- episode
     def _load(self, spec: FormationScenarioSpec) -> FormationScenario:
-        return load_formation_scenario(spec, self.n_followers, self.vehicle_params.radius)
+        return load_formation_scenario(spec, self.n_followers, self.vehicle_params.radius, v_max=self.vehicle_params.v_max)
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
         """Start an episode; see "Starting State" in the module docstring for ``options``."""
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-        options = dict(options or {})
-        unknown = set(options) - _RESET_OPTIONS - _IGNORED_RESET_OPTIONS
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: {sorted(_RESET_OPTIONS)}")
-        if "scenario" in options and "layout_seed" in options:
-            raise ValueError("reset options scenario and layout_seed exclude each other")
+        options = check_reset_options(options, _RESET_OPTIONS, _IGNORED_RESET_OPTIONS)
         if seed is not None or self.np_random is None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         if "scenario" in options:
             scenario = self._load(options["scenario"])
         elif "layout_seed" in options:
-            layout_seed = options["layout_seed"]
-            if isinstance(layout_seed, bool) or not isinstance(layout_seed, (int, np.integer)) or layout_seed < 0:
-                raise ValueError(f"reset option layout_seed must be a non-negative integer, got {layout_seed!r}")
-            scenario = self._generate(int(layout_seed))
+            scenario = self._generate(options["layout_seed"])
         elif self._fixed_scenario is not None:
             scenario = self._fixed_scenario
         else:
@@ -354,18 +340,24 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
             raise ValueError(f"missing action(s) for agent(s) {missing}")
         try:  # one array for all agents; on any doubt, validate_action names the problem
             block = np.asarray([actions[a] for a in agents], dtype=np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             block = None
         if block is not None and block.shape == (len(agents), 2) and np.isfinite(block).all():
             np.clip(block, -1.0, 1.0, out=block)
             return dict(zip(agents, block))
-        out = {}
-        for agent in agents:
-            try:
-                out[agent] = validate_action(actions[agent])
-            except ValueError as exc:
-                raise ValueError(f"{agent}: {exc}") from None
-        return out
+        return {agent: self.check_action(agent, actions[agent]) for agent in agents}
+
+    def check_action(self, agent: str, action: Any) -> np.ndarray:
+        """A live agent's action as a (2,) array clipped to [-1, 1]; ValueError naming the agent otherwise.
+
+        The AEC form (:mod:`mca_gym.envs.formation_v0`) checks every action with it as it is given.
+        """
+        if agent not in self.agents:
+            raise ValueError(f"action for an unknown or finished agent {agent!r}; live agents: {self.agents}")
+        try:
+            return validate_action(action)
+        except ValueError as exc:
+            raise ValueError(f"{agent}: {exc}") from None
 
     def _leader_command(self, actions: dict[str, np.ndarray]) -> tuple[float, float]:
         p = self.vehicle_params
@@ -379,10 +371,10 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
                 self._leader_obs, state=self._leader_state,
                 episode_start=np.array([self._leader_episode_start]), deterministic=True,
             )
-            arr = np.asarray(raw, dtype=np.float64)
             try:
+                arr = np.asarray(raw, dtype=np.float64)
                 a = validate_action(arr.reshape(2) if arr.size == 2 else arr)
-            except ValueError as exc:
+            except (TypeError, ValueError, OverflowError) as exc:
                 raise ValueError(f"leader_policy returned a bad action: {exc}") from None
             self._leader_state = state
             self._leader_episode_start = False

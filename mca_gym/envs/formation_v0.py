@@ -8,6 +8,8 @@ The keyword arguments are those of ``FormationParallelEnv`` (see its module docs
 
 Actions are clipped to [-1, 1] and validated by the environment itself (a NaN or a wrongly
 shaped action raises ValueError), so PettingZoo's ``ClipOutOfBoundsWrapper`` is not applied.
+In the AEC form each action is validated by the ``step`` that passes it, before it is stored:
+a bad action raises there and leaves the cycle as it was.
 
 Example::
 
@@ -20,7 +22,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from pettingzoo.utils import parallel_to_aec, wrappers
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from mca_gym.envs.formation import FormationParallelEnv
 
@@ -32,9 +35,24 @@ def parallel_env(**kwargs: Any) -> FormationParallelEnv:
     return FormationParallelEnv(**kwargs)
 
 
+class _CheckedAEC(parallel_to_aec_wrapper):
+    """PettingZoo's parallel-to-AEC conversion, with every action validated when it is given.
+
+    The plain conversion stores each action and hands them to the parallel env only with the
+    cycle's last one, so a bad action would raise at another agent's turn, and again at every
+    later turn, until reset.
+    """
+
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if not (self.terminations[agent] or self.truncations[agent]):
+            self.env.check_action(agent, action)
+        super().step(action)
+
+
 def raw_env(**kwargs: Any):
-    """The AEC environment derived from the parallel one, without wrappers."""
-    return parallel_to_aec(parallel_env(**kwargs))
+    """The AEC environment derived from the parallel one (``pettingzoo.utils.parallel_to_aec``)."""
+    return wrappers.OrderEnforcingWrapper(_CheckedAEC(parallel_env(**kwargs)))
 
 
 def env(**kwargs: Any):

@@ -61,6 +61,7 @@ from mca_gym.rendering import RenderConfig, RenderingMixin
 from mca_gym.scenario import Scenario, ScenarioSpec, load_scenario
 from mca_gym.sensors import Lidar
 from mca_gym.task import WaypointTask
+from mca_gym.validation import check_env_numbers, check_reset_options
 from mca_gym.vehicle import VehicleParams, action_to_command, validate_action
 from mca_gym.world import World
 
@@ -97,10 +98,7 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
             raise ValueError(f"observation_format must be 'dict' or 'flat', got {observation_format!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if not (math.isfinite(safety_margin) and safety_margin >= 0.0):
-            raise ValueError(f"safety_margin must be >= 0, got {safety_margin!r}")
-        if int(n_substeps) != n_substeps or n_substeps < 1:
-            raise ValueError(f"n_substeps must be a positive integer, got {n_substeps!r}")
+        safety_margin, n_substeps = check_env_numbers(safety_margin, n_substeps)
         self.difficulty = difficulty
         self.seed_set = seed_set
         self.observation_format = observation_format
@@ -113,7 +111,7 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         self.render_mode = render_mode
         self.render_config = from_mapping(RenderConfig, render_config, "render_config")
         self._fixed_scenario = (
-            None if scenario is None else load_scenario(scenario, self.vehicle_params.radius)
+            None if scenario is None else load_scenario(scenario, self.vehicle_params.radius, self.vehicle_params.v_max)
         )
         self.lidar = Lidar(self.sensor_config.n_rays, self.sensor_config.max_range)
         self.observation_layout = ObservationLayout(
@@ -138,18 +136,12 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode; see "Starting State" in the module docstring for ``options``."""
+        options = check_reset_options(options, _RESET_OPTIONS)
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - _RESET_OPTIONS
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: {sorted(_RESET_OPTIONS)}")
         if "scenario" in options:
-            scenario = load_scenario(options["scenario"], self.vehicle_params.radius)
+            scenario = load_scenario(options["scenario"], self.vehicle_params.radius, self.vehicle_params.v_max)
         elif "layout_seed" in options:
-            layout_seed = options["layout_seed"]
-            if isinstance(layout_seed, bool) or not isinstance(layout_seed, (int, np.integer)) or layout_seed < 0:
-                raise ValueError(f"reset option layout_seed must be a non-negative integer, got {layout_seed!r}")
-            scenario = generate_scenario(int(layout_seed), self.difficulty, self.vehicle_params)
+            scenario = generate_scenario(options["layout_seed"], self.difficulty, self.vehicle_params)
         elif self._fixed_scenario is not None:
             scenario = self._fixed_scenario
         else:
