@@ -126,8 +126,9 @@ def _rays_to_circles(
     qc = ox * ox + oy * oy - radius * radius
     disc = qb * qb - qc
     t = -qb - np.sqrt(disc)
-    t = np.where((disc >= 0.0) & (t >= 0.0), t, np.inf)
-    t = np.where(qc < 0.0, 0.0, t)
+    t = np.where(t >= 0.0, t, np.inf)  # a miss (disc < 0) gives NaN, which fails the test too
+    if qc.min() < 0.0:
+        t[qc[:, 0] < 0.0] = 0.0  # origin inside the circle
     np.minimum(out, t.min(axis=0), out=out)
 
 

@@ -32,8 +32,16 @@ ELLIPSE_VERTICES = 64
 CLEARANCE_CAP = 100.0
 """Clearance reported when nothing lies within this distance, in m."""
 
+NEAR_QUERY = 5.0
+"""Reach (m) of the first, cheap clearance query (:meth:`World.clearance`)."""
+
 CONTACT_SLACK = 1e-3
 """Clearance (m) above which :meth:`World.contact` skips pymunk's contact query (none can be found)."""
+
+try:  # pymunk's own cffi bindings, for the clearance query of every step
+    from pymunk._chipmunk_cffi import ffi as _ffi, lib as _cp
+except ImportError:  # pragma: no cover
+    _ffi = _cp = None
 
 _set_position = pymunk.Body.position.fset
 _set_angle = pymunk.Body.angle.fset
@@ -225,9 +233,17 @@ class World:
         Capped at :data:`CLEARANCE_CAP`.
         """
         s = self.vehicles[i]
-        info = self.space.point_query_nearest((s.x, s.y), CLEARANCE_CAP + self.params.radius, self._filters[i])
-        if info is None:
-            return CLEARANCE_CAP
+        if _cp is None:  # pragma: no cover - a pymunk without its cffi module
+            info = self.space.point_query_nearest((s.x, s.y), CLEARANCE_CAP + self.params.radius, self._filters[i])
+            return CLEARANCE_CAP if info is None else info.distance - self.params.radius
+        # Space.point_query_nearest's own C call, without the Python result objects it builds;
+        # first within NEAR_QUERY (few shapes to measure), then, if nothing is there, within the
+        # cap. The nearest shape and its distance do not depend on how far the query looks.
+        info = _ffi.new("cpPointQueryInfo *")
+        space, point, flt = self.space._space, (s.x, s.y), self._filters[i]
+        if not _cp.cpSpacePointQueryNearest(space, point, NEAR_QUERY, flt, info):
+            if not _cp.cpSpacePointQueryNearest(space, point, CLEARANCE_CAP + self.params.radius, flt, info):
+                return CLEARANCE_CAP
         return info.distance - self.params.radius
 
     def contact(self, i: int = 0) -> tuple[bool, float]:

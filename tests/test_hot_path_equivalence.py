@@ -122,6 +122,14 @@ def reference_step(world: World, commands) -> None:
         trail.append((state.x, state.y))
 
 
+def reference_contact(world: World, i: int) -> tuple[bool, float]:
+    """(collision, clearance) from pymunk's public queries, as World computed them."""
+    s = world.vehicles[i]
+    info = world.space.point_query_nearest((s.x, s.y), 100.0 + world.params.radius, world._filters[i])
+    clearance = 100.0 if info is None else info.distance - world.params.radius
+    return bool(world.space.shape_query(world._shapes[i])), clearance
+
+
 def reference_polygon(axes, angle, n=64):
     grow = 2.0 / (1.0 + math.cos(math.pi / n))
     a, b = axes[0] * grow, axes[1] * grow
@@ -169,7 +177,8 @@ def test_lidar_is_bitwise_the_former_scan(n_rays, max_range):
     checked = hits = 0
     for obstacles, walls in _layouts():
         for x, y, th in _poses(obstacles, walls, rng, 25):
-            others = [(x + 3.0 * math.cos(th), y + 3.0 * math.sin(th), 0.0)] if rng.random() < 0.5 else []
+            d = float(rng.choice([1.0, 2.5, 3.0, 6.0]))  # 1 m: inside the other vehicle's circle
+            others = [(x + d * math.cos(th), y + d * math.sin(th), 0.0), (x - 2 * d, y, 1.0)] if rng.random() < 0.5 else []
             world = World(obstacles, walls, [(x, y, th), *others], P)
             new, old = lidar.scan(world, 0), reference_scan(lidar, world, 0)
             assert new.tobytes() == old.tobytes(), (x, y, th)
@@ -215,7 +224,7 @@ def test_world_step_contacts_and_clearances_are_bitwise_the_former_ones():
                 assert [vars(s) for s in new.vehicles] == [vars(s) for s in old.vehicles]
                 assert new.obstacle_centers.tobytes() == old.obstacle_centers.tobytes()
                 for i in range(len(starts)):
-                    pair = (old.collision(i), old.clearance(i))
+                    pair = reference_contact(old, i)
                     assert new.contact(i) == pair and (new.collision(i), new.clearance(i)) == pair
                     contacts += pair[0]
             assert new.trails == old.trails
@@ -230,7 +239,7 @@ def test_contact_skips_the_query_only_where_no_contact_can_be():
         for x, y, th in _poses(obstacles, walls, rng, 30):
             world = World(obstacles, walls, [(x, y, th)], P)
             collision, clearance = world.contact(0)
-            assert collision == world.collision(0) and clearance == world.clearance(0)
+            assert (collision, clearance) == reference_contact(world, 0) == (world.collision(0), world.clearance(0))
             seen += collision
     assert seen > 20
 

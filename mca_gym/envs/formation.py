@@ -406,7 +406,8 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         world.step(commands)
         self._steps += 1
         ft.update(world)
-        collisions = [world.collision(i) for i in range(len(vehicles))]
+        contacts = [world.contact(i) for i in range(len(vehicles))]
+        collisions = [collision for collision, _ in contacts]
         success = ft.waypoints.done
         terminated = success or any(collisions)
         limit = self._max_steps if self._max_cycles is None else min(self._max_steps, self._max_cycles)
@@ -414,7 +415,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         rewards, infos = {}, {}
         for agent in self.agents:
             i = self._vehicle_of[agent]
-            clearance = world.clearance(i)
+            clearance = contacts[i][1]
             if i == 0:
                 d_after = math.hypot(lead_tx - lead.x, lead_ty - lead.y)
                 terms = ft.leader_terms(world, lead_d_before, d_after, before[0][0], before[0][1], collisions[0], success)
@@ -479,7 +480,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
             layout = self.leader_layout
             flat = np.zeros(layout.size, dtype=np.float32)
             self.last_lidar = fill_waypoint_observation(flat, layout.slices, world, ft.waypoints, self.lidar, k)
-            np.clip(flat, *self._leader_clip, out=flat)
+            flat.clip(*self._leader_clip, out=flat)
             obs = layout.unflatten(flat) if dict_format else flat
             self._leader_obs = obs
             if self.leader_mode == "agent" and self.agents:
@@ -487,7 +488,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         layout = self.follower_layout
         block = np.zeros((self.n_followers, layout.size), dtype=np.float32)
         follower_observations(block, layout.slices, world, ft.targets, self.lidar, k)
-        np.clip(block, *self._follower_clip, out=block)
+        block.clip(*self._follower_clip, out=block)
         for j, name in enumerate(self.followers):
             out[name] = layout.unflatten(block[j]) if dict_format else block[j]
         return out
