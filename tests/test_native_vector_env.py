@@ -162,6 +162,27 @@ def test_mca_policy_same_successes_and_collisions_on_validation_layouts():
     assert mca_episodes(seeds, vectorized=True) == mca_episodes(seeds, vectorized=False)
 
 
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_numba_backend_equals_the_numpy_backend(env_id, mode):
+    pytest.importorskip("numba")
+    envs = [native(env_id, 6, backend=b, autoreset_mode=mode) for b in ("numpy", "numba")]
+    first = [env.reset(seed=2) for env in envs]
+    np.testing.assert_array_equal(first[0][0], first[1][0])
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        action = rng.uniform(-1.2, 1.2, (6, 2))
+        (oa, ra, ta, ua, ia), (ob, rb, tb, ub, ib) = (env.step(action) for env in envs)
+        np.testing.assert_allclose(oa, ob, atol=1e-6, rtol=1e-6)
+        np.testing.assert_allclose(ra, rb, atol=1e-9)
+        np.testing.assert_array_equal(ta, tb)
+        np.testing.assert_array_equal(ua, ub)
+        np.testing.assert_allclose(ia["clearance"], ib["clearance"], atol=1e-9)
+        np.testing.assert_array_equal(ia["waypoint_index"], ib["waypoint_index"])
+        if "final_obs" in ia:
+            np.testing.assert_array_equal(ia["_final_obs"], ib["_final_obs"])
+
+
 # --------------------------------------------------------- Gymnasium vector API
 def test_spaces_seeding_and_determinism():
     env = native(n=3)
@@ -269,6 +290,7 @@ def test_gymnasium_vector_wrappers_run_on_it():
         ({"seed_set": "all"}, "seed_set"),
         ({"sensors": {"rays": 3}}, "rays"),
         ({"layout_cache_size": -1}, "layout_cache_size"),
+        ({"backend": "torch"}, "backend"),
     ],
 )
 def test_bad_constructor_arguments_raise_one_clear_error(kwargs, field):

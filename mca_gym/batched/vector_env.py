@@ -36,12 +36,12 @@ Arguments
     ``num_envs``, ``difficulty``, ``seed_set``, ``observation_format`` (``"flat"`` only),
     ``vehicle``, ``sensors``, ``reward_weights``, ``safety_margin``, ``n_substeps``,
     ``scenario`` (one fixed layout for every episode), ``autoreset_mode``, ``layout_pool``,
-    ``layout_cache_size``, ``render_mode`` (None only).
+    ``layout_cache_size``, ``backend`` (``"numpy"``, the default, or ``"numba"``: the compiled
+    loops of :mod:`mca_gym.batched.numba_kernels`, same results), ``render_mode`` (None only).
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -61,9 +61,14 @@ from mca_gym.generator import DIFFICULTIES, SUITES
 from mca_gym.observation import ObservationLayout
 from mca_gym.scenario import ScenarioSpec, load_scenario
 from mca_gym.sensors import Lidar
+from mca_gym.validation import check_env_numbers
 from mca_gym.vehicle import VehicleParams, action_to_command
+from mca_gym.world import CLEARANCE_CAP
 
 _RESET_OPTIONS = {"layout_seed", "reset_mask"}
+BACKENDS = ("numpy", "numba")
+"""How a step is computed: numpy passes over the batch, or the compiled loops of
+:mod:`mca_gym.batched.numba_kernels` (needs numba)."""
 _BASE_KEYS = ("time", "pose", "speed", "steering", "waypoint_index", "target", "clearance", "collision", "is_success", "cost")
 
 
@@ -87,6 +92,7 @@ class MCAWaypointVectorEnv(VectorEnv):
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         layout_pool: int | None = None,
         layout_cache_size: int = 4096,
+        backend: str = "numpy",
         render_mode: str | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
@@ -99,12 +105,11 @@ class MCAWaypointVectorEnv(VectorEnv):
             raise ValueError(f"observation_format must be 'flat' for the native vector env, got {observation_format!r}")
         if render_mode is not None:
             raise ValueError(f"the native vector env does not render: render_mode must be None, got {render_mode!r}")
-        if not (math.isfinite(safety_margin) and safety_margin >= 0.0):
-            raise ValueError(f"safety_margin must be >= 0, got {safety_margin!r}")
-        if int(n_substeps) != n_substeps or n_substeps < 1:
-            raise ValueError(f"n_substeps must be a positive integer, got {n_substeps!r}")
+        safety_margin, n_substeps = check_env_numbers(safety_margin, n_substeps)
         if layout_pool is not None and (isinstance(layout_pool, bool) or int(layout_pool) != layout_pool or layout_pool < 1):
             raise ValueError(f"layout_pool must be a positive integer or None, got {layout_pool!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
         try:
             mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else AutoresetMode(autoreset_mode)
         except ValueError as exc:
@@ -126,7 +131,9 @@ class MCAWaypointVectorEnv(VectorEnv):
         self._cache = LayoutCache(difficulty, self.vehicle_params, CONTROL_PERIOD, layout_cache_size)
         self._fixed: LayoutArrays | None = None
         if scenario is not None:
-            self._fixed = layout_arrays(load_scenario(scenario, self.vehicle_params.radius), CONTROL_PERIOD)
+            self._fixed = layout_arrays(
+                load_scenario(scenario, self.vehicle_params.radius, self.vehicle_params.v_max), CONTROL_PERIOD
+            )
         self.relative_angles = Lidar(self.sensor_config.n_rays, self.sensor_config.max_range).relative_angles
         self.observation_layout = ObservationLayout(
             n_rays=self.sensor_config.n_rays,
@@ -140,6 +147,17 @@ class MCAWaypointVectorEnv(VectorEnv):
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.backend = backend
+        self._kernels = None
+        if backend == "numba":
+            try:
+                from mca_gym.batched import numba_kernels
+            except ImportError as exc:
+                raise ValueError(f"backend 'numba' needs the numba package (pip install numba): {exc}") from exc
+            self._kernels = numba_kernels
+            sl = self.observation_layout.slices
+            names = ("ego", "waypoint", "next_waypoint", "is_final", "obstacles", "obstacle_mask", "lidar")
+            self._starts = np.array([sl[name].start for name in names], dtype=np.int64)
         self.state = BatchState(self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._pool: list[int] = []
@@ -228,16 +246,19 @@ class MCAWaypointVectorEnv(VectorEnv):
         a = self._validate_actions(actions)
         p, st, n = self.vehicle_params, self.state, self.num_envs
         resetting = self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
-        v_before, gamma_before = st.v, st.gamma
-        d_before = task.target_distance(st)
-        v_cmd, gamma_cmd = action_to_command(a[:, 0], a[:, 1], p)
-        dynamics.advance(st, v_cmd, gamma_cmd, p, CONTROL_PERIOD, self.n_substeps)
-        if self._any_moving:
-            st.cx += st.vx * CONTROL_PERIOD
-            st.cy += st.vy * CONTROL_PERIOD
-        st.elapsed += 1
-        d_after = task.target_distance(st)
-        sw = task.update(st)
+        v_before, gamma_before = st.v.copy(), st.gamma.copy()
+        if self._kernels is not None:
+            d_before, d_after, sw = self._advance_compiled(a)
+        else:
+            d_before = task.target_distance(st)
+            v_cmd, gamma_cmd = action_to_command(a[:, 0], a[:, 1], p)
+            dynamics.advance(st, v_cmd, gamma_cmd, p, CONTROL_PERIOD, self.n_substeps)
+            if self._any_moving:
+                st.cx += st.vx * CONTROL_PERIOD
+                st.cy += st.vy * CONTROL_PERIOD
+            st.elapsed += 1
+            d_after = task.target_distance(st)
+            sw = task.update(st)
         if resetting.any():
             self._load(np.flatnonzero(resetting), None)
         clearance, obs = self._sense(slice(None))
@@ -279,9 +300,9 @@ class MCAWaypointVectorEnv(VectorEnv):
             raise ValueError(f"actions must be numeric with shape ({self.num_envs}, 2)") from exc
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2) = (num_envs, (speed, steering)), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError("actions must be finite")
-        return np.clip(a, -1.0, 1.0)
+        return np.minimum(np.maximum(a, -1.0), 1.0)
 
     def _reset_same_step(self, info: dict[str, Any], rows: np.ndarray) -> dict[str, Any]:
         """SAME_STEP: keep the final observation and info of ``rows``, then reset them."""
@@ -306,8 +327,35 @@ class MCAWaypointVectorEnv(VectorEnv):
         return info
 
     # -------------------------------------------------------------- builders
+    def _advance_compiled(self, a: np.ndarray):
+        """The numba backend's dynamics and Algorithm 1: (d_before, d_after, switches)."""
+        st, p, n = self.state, self.vehicle_params, self.num_envs
+        d_before, d_after, distance, heading_error = (np.empty(n) for _ in range(4))
+        switched, success, inside = (np.empty(n, dtype=bool) for _ in range(3))
+        self._kernels.advance_and_update(
+            np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]), st.x, st.y, st.theta, st.v, st.gamma,
+            st.time, st.elapsed, st.wp, st.n_wp, st.done, st.e_dis, st.e_angle,
+            st.tx, st.ty, st.tth, st.tcos, st.tsin, st.cx, st.cy, st.vx, st.vy, self._any_moving,
+            p.v_min, p.v_max, p.gamma_max, p.accel_max, p.steer_rate_max, p.wheelbase, CONTROL_PERIOD, self.n_substeps,
+            d_before, d_after, switched, success, distance, heading_error, inside,
+        )  # fmt: skip
+        return d_before, d_after, task.Switches(switched, success, distance, heading_error, inside)
+
     def _sense(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """(clearance, flat observation) of the episodes ``rows``, from one geometry pass."""
+        if self._kernels is not None:
+            st, layout = self.state, self.observation_layout
+            idx = np.arange(self.num_envs) if isinstance(rows, slice) else np.asarray(rows, dtype=np.int64)
+            obs = np.empty((len(idx), layout.size), dtype=np.float32)
+            clearance = np.empty(len(idx))
+            self._kernels.sense(
+                idx, st.x, st.y, st.theta, st.v, st.gamma, st.wp, st.n_wp, st.tx, st.ty, st.tth, st.tv,
+                st.cx, st.cy, st.a, st.b, st.om, st.vx, st.vy, st.ocos, st.osin, st.amax, st.amin, st.ob_valid,
+                st.wx, st.wy, st.ex, st.ey, self.relative_angles, layout.max_range, layout.n_obstacles,
+                self.vehicle_params.radius, CLEARANCE_CAP, contacts.EVOLUTE_ITERATIONS, self._starts,
+                self._obs_low, self._obs_high, obs, clearance,
+            )  # fmt: skip
+            return clearance, obs
         geo = ObstacleGeometry(self.state, rows)
         clearance = contacts.clearance(self.state, self.vehicle_params.radius, geo)
         obs = observe(self.state, geo, self.observation_layout, self.relative_angles, self._obs_low, self._obs_high)
@@ -316,15 +364,20 @@ class MCAWaypointVectorEnv(VectorEnv):
     def _base_info(self, rows, clearance: np.ndarray) -> dict[str, np.ndarray]:
         st = self.state
         x, y, theta, wp = st.x[rows], st.y[rows], st.theta[rows], st.wp[rows]
-        r = np.arange(len(x))
         n = len(x)
+        f = wp + np.arange(n) * st.tx.shape[1]
+        target = np.empty((n, 4))
+        for col, name in enumerate(("tx", "ty", "tth", "tv")):
+            target[:, col] = getattr(st, name)[rows].reshape(-1).take(f)
+        pose = np.empty((n, 3))
+        pose[:, 0], pose[:, 1], pose[:, 2] = x, y, theta
         return {
             "time": st.time[rows].copy(),
-            "pose": np.stack([x, y, theta], axis=1),
+            "pose": pose,
             "speed": st.v[rows].copy(),
             "steering": st.gamma[rows].copy(),
             "waypoint_index": wp.copy(),
-            "target": np.stack([st.tx[rows][r, wp], st.ty[rows][r, wp], st.tth[rows][r, wp], st.tv[rows][r, wp]], axis=1),
+            "target": target,
             "clearance": np.asarray(clearance, dtype=float),
             "collision": np.zeros(n, dtype=bool),
             "is_success": np.zeros(n, dtype=bool),
@@ -332,19 +385,23 @@ class MCAWaypointVectorEnv(VectorEnv):
         }
 
     def _masked(self, values: dict[str, np.ndarray], rows) -> dict[str, Any]:
-        """Full-size info arrays with their ``_key`` masks from the values of ``rows``."""
+        """Full-size info arrays with their ``_key`` masks from the values of ``rows``
+        (a slice or a bool mask: values of every env; an index array: values of those envs).
+
+        The masks of one call are one read-only array.
+        """
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[rows] = True
-        full_rows = isinstance(rows, slice) or (rows.dtype == np.bool_ and rows.all()) or (rows.dtype != np.bool_ and len(rows) == self.num_envs)
+        mask.flags.writeable = False
+        scatter = not isinstance(rows, slice) and rows.dtype != np.bool_ and len(rows) != self.num_envs
         out: dict[str, Any] = {}
         for key, value in values.items():
-            if full_rows or (rows.dtype == np.bool_):
-                arr = value
-            else:
+            if scatter:
                 arr = np.zeros((self.num_envs,) + value.shape[1:], dtype=value.dtype)
                 arr[rows] = value
-            out[key] = arr
-            out[f"_{key}"] = mask.copy()
+                value = arr
+            out[key] = value
+            out[f"_{key}"] = mask
         return out
 
 
