@@ -13,6 +13,7 @@ Seed sets: training envs are built with ``seed_set="train"``, evaluation envs wi
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import inspect
 import os
 import warnings
@@ -198,6 +199,11 @@ def has_native_vector_env(env_id: str) -> bool:
     return spec is not None and spec.vector_entry_point is not None
 
 
+def native_backend() -> str:
+    """``"numba"`` when numba can be imported (the faster backend, same results), else ``"numpy"``."""
+    return "numba" if importlib.util.find_spec("numba") is not None else "numpy"
+
+
 def make_native_vec_env(
     env_id: str,
     n_envs: int,
@@ -212,6 +218,7 @@ def make_native_vec_env(
     autoreset_mode=SAME_STEP, seed_set=..., **env_kwargs)`` -> :class:`GymnasiumVectorAdapter`, which
     keeps the episode statistics (return, length, ``is_success``; to ``monitor_dir``/``<seed_set>_native.monitor.csv``).
     The same layouts are drawn as by the DummyVecEnv of the pymunk env with the same seed.
+    The backend is :func:`native_backend`'s (the results do not depend on it).
     """
     from gymnasium.vector import AutoresetMode
 
@@ -223,6 +230,7 @@ def make_native_vec_env(
         raise ConfigError(f"--vec native needs an env with a native vector env {native}, got {env_id!r}")
     kwargs = env_kwargs_for(env_id, seed_set, env_kwargs)
     kwargs["autoreset_mode"] = AutoresetMode.SAME_STEP
+    kwargs.setdefault("backend", native_backend())
     vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs)
     filename = None
     if monitor_dir is not None:
