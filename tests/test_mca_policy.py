@@ -178,3 +178,16 @@ def test_policy_passes_the_velocity_columns_in_the_ego_frame():
     a_speed = 2.0 * (v - params.v_min) / (params.v_max - params.v_min) - 1.0
     assert action == pytest.approx([a_speed, expected[1] / params.gamma_max], abs=1e-6)
     assert layout.n_obstacles == len(obs["obstacle_mask"])
+
+
+def test_reference_does_not_weave_on_validation_layouts():
+    """Regression guard of the smooth reference (not the benchmark): on 4 validation layouts of
+    MCAWaypoint-v0 the MCA succeeds, and at most 10% of its steps are at the steering-rate limit
+    (27% with the paper's gains and the distance term as printed)."""
+    from baselines.mca_analytic.quality import run_suite
+    from mca_gym.generator import suite_seeds
+
+    result = run_suite("MCAWaypoint-v0", suite_seeds("validation")[:4])
+    assert result["success_rate"] == 1.0 and result["collisions"] == 0
+    assert result["steering_at_limit_frac"] <= 0.10
+    assert result["steering_rate_rms_iqm"] < 0.4
