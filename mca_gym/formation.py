@@ -70,7 +70,9 @@ when they are not must the old formation be adapted smoothly. The reading taken 
 Every target is continuous in time: ``f(t_r) = f^f`` exactly, ``f -> f^n`` at rate ``k_r``. The
 node moves backwards relative to the leader at most at ``k_r |e_h|`` (at ``t = t_r``); on a
 straight line the target keeps moving forward over the ground while ``k_r |e_h| <= v_L``, which
-is how ``k_r`` is "designed according to the dynamic of the leader".
+is how ``k_r`` is "designed according to the dynamic of the leader". Its speed over the ground
+there is ``|(v_L + g e_h, g e_l)|``, ``g = k_r exp(-k_r (t - t_r))``: the formation env's default
+k_r also keeps that within the followers' v_max (:func:`mca_gym.formation_task.default_k_r`).
 """
 
 from __future__ import annotations

@@ -9,10 +9,14 @@ Leader
     The leader's reference is its waypoint polyline with every corner rounded by a circular arc
     (:class:`ReferencePath`, radius ``turn_radius``). The *scripted* leader tracks it with pure
     pursuit (:meth:`FormationTask.scripted_leader_command`: curvature ``2 y_l / L^2`` toward the
-    path point ``lookahead`` metres ahead) at ``leader_speed``, braking to stop on the final
-    waypoint. Whoever drives it, the leader is a vehicle of the world like the others, and the
-    formation reads its actual state: ``c_L = tan(gamma_L) / l_b`` (eq. 7), ``omega_L = v_L c_L``
-    and ``c_L_dot`` the change of ``c_L`` over the last control period.
+    path point ``lookahead`` metres of arc length ahead of the leader's own arc length) at
+    ``leader_speed``, braking to stop on the final waypoint. Both arc lengths are continuous
+    (:meth:`ReferencePath.locate`, :meth:`ReferencePath.point_at`): aiming at the nearest path
+    *sample* instead made the steering a staircase, and ``c_L_dot`` below with it, which spiked
+    every target's omega_T and c_T. Whoever drives it, the leader is a vehicle of the world
+    like the others, and the formation reads its actual state: ``c_L = tan(gamma_L) / l_b``
+    (eq. 7), ``omega_L = v_L c_L`` and ``c_L_dot`` the change of ``c_L`` over the last control
+    period.
 
 Virtual targets (``mode="formation"``)
     Follower k tracks the node ``f_k = (h_k, l_k)`` of the current shape, turned into a pose,
@@ -29,16 +33,22 @@ Shape switching (eq. 20-21)
     the initial shape does not fit anywhere from its rearmost node to ``switch_lookahead``
     ahead of the leader, and back once the last follower is ``pass_margin`` past every such
     sample (and none lies ahead within ``switch_lookahead``): Fig. 15's "once the last follower
-    detects the end of the obstacle". Moving obstacles are not part of the map.
+    detects the end of the obstacle". The look-ahead ends at the final waypoint: the path's
+    straight extension beyond it (where pure pursuit aims at the end) is never driven. Moving
+    obstacles are not part of the map.
 
     Nodes move by :class:`mca_gym.formation.FormationSchedule` (eq. 20-21 as read there: every
     node continuous in time). Its clock is the *leader's* clock ``tau``, which advances by
     ``|v_L| T_s / leader_speed`` per step: with the scripted leader at cruise it is the time;
-    when the leader slows down the reconfiguration slows with it. The default
-    ``k_r = min(K_R_DEFAULT, leader_speed / max(-e_h), (v_max - leader_speed) / max(e_h))``
-    then gives the paper's condition on a straight path: a node never moves backwards over the
-    ground (``k_r |e_h| dtau/dt <= v_L``), so a new target is always reached by driving forward
-    and never comes back toward its follower, and a node never runs ahead faster than v_max.
+    when the leader slows down the reconfiguration slows with it. On a straight path at the
+    cruise speed ``v = leader_speed`` a node then moves over the ground at ``(v + g e_h, g e_l)``
+    in the leader's frame, ``g = k_r exp(-k_r (tau - t_r))`` in (0, k_r], ``e_f = (e_h, e_l)``
+    its switch (eq. 20). The default k_r (:func:`default_k_r`) is the largest value up to
+    ``K_R_DEFAULT`` that gives, for every node of every switch between the shapes, the paper's
+    condition and a reachable target: a node never moves backwards over the ground
+    (``k_r e_h >= -v``), so a new target is always reached by driving forward and never comes
+    back toward its follower; and its speed ``|(v + g e_h, g e_l)|``, longitudinal and lateral
+    together, never exceeds v_max (the followers' top speed).
 
 Platoon (``mode="platoon"``)
     The leader's path is recorded in a :class:`mca_gym.platoon.PathHistory`. With
@@ -60,6 +70,7 @@ Reward terms (per follower, unweighted, in ``info["reward_terms"]``)
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -74,7 +85,7 @@ from mca_gym.formation import K_R_DEFAULT, FormationSchedule, virtual_target_fro
 from mca_gym.formation_scenario import FormationScenario
 from mca_gym.geometry import wrap_angle
 from mca_gym.observation import AXIS_BOUND, POSITION_BOUND, SPEED_BOUND, ObservationLayout, fill_obstacles
-from mca_gym.platoon import PathHistory
+from mca_gym.platoon import PathHistory, arc_point
 from mca_gym.sensors import Lidar, nearest_obstacles
 from mca_gym.task import SwitchEvent, WaypointTask
 from mca_gym.vehicle import VehicleParams
@@ -190,6 +201,12 @@ class FollowerObservationLayout(ObservationLayout):
     ego              (2,)            actual speed v (m/s), actual steering angle gamma (rad)
     target           (7,)            virtual target: x, y (m), cos and sin of theta_T - theta,
                                      v_T (m/s), omega_T (rad/s), path curvature c_T (1/m)
+    target_velocity  (2,)            the virtual target's velocity over the ground, vx, vy (m/s):
+                                     d/dt of eq. 15, which during a shape switch includes the
+                                     node's own motion (h_dot, l_dot) of eq. 20-21 (v_T and theta_T
+                                     of eq. 16-17 leave it out); platoon: v_T along theta_T
+    label            (n,)            one-hot of the follower's own label k (follower_k: node k of
+                                     every shape, absent from the rows of ``neighbours``)
     neighbours       (n_nb, 4)       the other vehicles, leader first then the other followers in
                                      label order: x, y (m), velocity over the ground vx, vy (m/s)
     obstacles        (K, 8)          as MCAWaypoint: centre x, y (m), cos, sin 2(Omega - theta),
@@ -198,7 +215,7 @@ class FollowerObservationLayout(ObservationLayout):
     lidar            (n_rays,)       ranges (m) in [0, max_range], other vehicles included
     ===============  ==============  ==============================================================
 
-    ``n_nb`` is the number of followers (the leader and the n - 1 other followers).
+    ``n`` is the number of followers and ``n_nb = n`` (the leader and the n - 1 other followers).
     """
 
     n_neighbours: int = 2
@@ -217,6 +234,8 @@ class FollowerObservationLayout(ObservationLayout):
         return [
             ("ego", (2,), np.array([v_low, -self.gamma_max], np.float32), np.array([self.v_max, self.gamma_max], np.float32)),
             ("target", (7,), tg_low, -tg_low),
+            ("target_velocity", (2,), np.full(2, -SPEED_BOUND, np.float32), np.full(2, SPEED_BOUND, np.float32)),
+            ("label", (m,), np.zeros(m, np.float32), np.ones(m, np.float32)),
             ("neighbours", (m, 4), np.tile(nb_low, (m, 1)), np.tile(-nb_low, (m, 1))),
             ("obstacles", (k, 8), np.tile(ob_low, (k, 1)), np.tile(ob_high, (k, 1))),
             ("obstacle_mask", (k,), np.zeros(k, np.float32), np.ones(k, np.float32)),
@@ -225,11 +244,13 @@ class FollowerObservationLayout(ObservationLayout):
 
 
 def follower_observations(
-    out: np.ndarray, sl: dict[str, slice], world: World, targets: np.ndarray, lidar: Lidar, k: int
+    out: np.ndarray, sl: dict[str, slice], world: World, targets: np.ndarray, target_velocities: np.ndarray,
+    lidar: Lidar, k: int,
 ) -> None:
     """Fill ``out`` (zeros, shape (n, size) of :class:`FollowerObservationLayout`) for vehicles 1..n.
 
-    ``targets`` holds each follower's (x_T, y_T, theta_T, v_T, omega_T, c_T) in the world frame.
+    ``targets`` holds each follower's (x_T, y_T, theta_T, v_T, omega_T, c_T) and
+    ``target_velocities`` its target's (vx, vy), in the world frame.
     Everything but the lidar is computed for all followers at once, in complex arithmetic (a
     planar vector is x + iy; into follower j's frame is a product by exp(-i theta_j)), so that
     the cost per follower stays flat as the fleet grows; each lidar is :meth:`Lidar.scan`.
@@ -247,6 +268,8 @@ def follower_observations(
     head = np.exp(1j * targets[:, 2:3]) * rot
     tg[:, 0:4] = np.concatenate([rel, head], axis=1).view(np.float64)
     tg[:, 4:7] = targets[:, 3:6]
+    out[:, sl["target_velocity"]] = ((target_velocities[:, 0] + 1j * target_velocities[:, 1])[:, None] * rot).view(np.float64)
+    out[:, sl["label"]] = np.eye(n)
     # Every vehicle in every follower's frame, then each follower's own row dropped.
     pair = np.empty((n, n + 1, 2), dtype=np.complex128)
     pair[..., 0] = (z[None, :] - zf) * rot
@@ -372,6 +395,14 @@ class ReferencePath:
         """Arc length of the final waypoint, in m."""
         self.start_index = n_start
         """Index of the sample at the leader's start."""
+        self._s = self.s.tolist()  # plain floats for the per-step look-ups
+        self._tangent = list(zip(np.cos(self.theta).tolist(), np.sin(self.theta).tolist()))
+        turn = np.angle(np.exp(1j * np.diff(self.theta)))
+        chord_direction = np.arctan2(np.diff(self.y), np.diff(self.x))
+        half = 0.5 * turn
+        sinc = np.where(np.abs(half) < 1e-4, 1.0 - half * half / 6.0, np.sin(half) / np.where(half == 0.0, 1.0, half))
+        self._arcs = list(zip((chord_direction - half).tolist(), turn.tolist(), (steps / sinc).tolist()))
+        """Per segment between samples: start tangent (rad), turn (rad) and length (m) of its arc."""
 
     def __len__(self) -> int:
         """Number of samples."""
@@ -397,6 +428,52 @@ class ReferencePath:
         if best <= 9.0:
             return k
         return int(np.argmin((self.x - x) ** 2 + (self.y - y) ** 2))
+
+    def locate(self, x: float, y: float, index: int) -> float:
+        """Arc length (m) of (x, y) along the path, from its nearest sample ``index`` (:meth:`project`).
+
+        The segment between samples a and b = a + 1 holds the points between the normals of the
+        path at a and at b (through each sample, across its heading); along it the arc length is
+        ``s_a + w (s_b - s_a)``, w the fraction of the way from a's normal to b's at which the
+        point lies. With A and -B >= 0 the point's distances along the path's heading from a and
+        back from b, and the heading turning by delta from a to b, that is the angle fraction
+        ``w = atan2(A sin|delta|, -B + A cos delta) / |delta|`` about the normals' intersection
+        (``A / (A - B)`` on a straight): exact on the straights and corner arcs (the inverse of
+        :meth:`point_at` there, at any distance from the path), and continuous in (x, y) (w is 1
+        on b's normal from either side), unlike ``s[index]``, which moves in steps of the sample
+        spacing, or a projection onto the chords, which jumps where the nearest chord changes.
+        """
+        xy, s, tangent, last = self._xy, self._s, self._tangent, len(self._xy) - 1
+        k = min(max(index, 0), last)
+        (px, py), (tx, ty) = xy[k], tangent[k]
+        a = k if (k < last and (x - px) * tx + (y - py) * ty >= 0.0) or k == 0 else k - 1
+        (ax, ay), (atx, aty) = xy[a], tangent[a]
+        (bx, by), (btx, bty) = xy[a + 1], tangent[a + 1]
+        along_a = (x - ax) * atx + (y - ay) * aty
+        back_b = (bx - x) * btx + (by - y) * bty
+        turn = abs(self._arcs[a][1])
+        if turn > 1e-9:
+            w = math.atan2(along_a * math.sin(turn), back_b + along_a * math.cos(turn)) / turn
+        else:
+            span = along_a + back_b
+            w = along_a / span if span > 0.0 else 0.0
+        return s[a] + min(max(w, 0.0), 1.0) * (s[a + 1] - s[a])
+
+    def point_at(self, s: float) -> tuple[float, float]:
+        """(x, y) of the path at arc length s (m); an end of the path beyond it.
+
+        Between two samples the path is the circular arc through both along which the heading
+        turns from one sample's to the next's (:func:`mca_gym.platoon.arc_point`): exact on the
+        straights and corner arcs, and continuous and smooth in s, where a chord between samples
+        would wobble by its sagitta.
+        """
+        arc, last = self._s, len(self._s) - 1
+        a = min(max(bisect.bisect_right(arc, s) - 1, 0), last - 1)
+        span = arc[a + 1] - arc[a]
+        u = min(max((s - arc[a]) / span, 0.0), 1.0) if span > 0.0 else 0.0
+        ax, ay = self._xy[a]
+        start, turn, length = self._arcs[a]
+        return arc_point(ax, ay, start, turn, length, u)
 
     def free_space(self, obstacles: Sequence[Any], walls: Sequence[Any], params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
         """Free distance (m) to the left and to the right of every sample (static obstacles and walls).
@@ -433,16 +510,27 @@ def half_widths(nodes: np.ndarray) -> tuple[float, float]:
 
 
 def default_k_r(shapes: Sequence[np.ndarray], leader_speed: float, v_max: float) -> float:
-    """The k_r of the module docstring: no node backwards over the ground, none faster than v_max."""
+    """The k_r of the module docstring (1/s): no node backwards over the ground, none faster than v_max.
+
+    For each node's switch ``e = (e_h, e_l)`` between two of ``shapes`` and ``v = leader_speed``:
+    ``k_r <= v / -e_h`` when ``e_h < 0``; and, as ``|(v + g e_h, g e_l)|^2`` is convex in g and
+    below ``v_max^2`` at g = 0, it stays within v_max for every g in (0, k_r] iff it does at
+    g = k_r, i.e. ``k_r <= (sqrt(v^2 e_h^2 + |e|^2 (v_max^2 - v^2)) - v e_h) / |e|^2`` (the
+    positive root of ``|e|^2 k^2 + 2 v e_h k + v^2 - v_max^2``). No speed bound applies when
+    v_max <= leader_speed (no k_r can give one).
+    """
     k_r = K_R_DEFAULT
+    v, top = float(leader_speed), float(v_max)
     for a in shapes:
         for b in shapes:
-            e_h = b[:, 0] - a[:, 0]
-            back, ahead = float(np.max(-e_h, initial=0.0)), float(np.max(e_h, initial=0.0))
-            if back > 0.0:
-                k_r = min(k_r, leader_speed / back)
-            if ahead > 0.0 and v_max > leader_speed:
-                k_r = min(k_r, (v_max - leader_speed) / ahead)
+            for e_h, e_l in (np.asarray(b, dtype=float) - np.asarray(a, dtype=float)).tolist():
+                norm2 = e_h * e_h + e_l * e_l
+                if norm2 == 0.0:
+                    continue
+                if e_h < 0.0:
+                    k_r = min(k_r, v / -e_h)
+                if top > v:
+                    k_r = min(k_r, (math.sqrt(v * v * e_h * e_h + norm2 * (top * top - v * v)) - v * e_h) / norm2)
     return k_r
 
 
@@ -496,6 +584,8 @@ class FormationTask:
         self.path = ReferencePath(leader.start[:2], leader.start[2], wp, radius, depth)
         """The leader's reference path."""
         self.leader_index = self.path.project(leader.start[0], leader.start[1], self.path.start_index)
+        self.leader_s = self.path.locate(leader.start[0], leader.start[1], self.leader_index)
+        """Arc length of the leader's projection on its reference path, in m (continuous)."""
         self.waypoint_event: SwitchEvent | None = None
         s0 = world.vehicles[0]
         self.c_L = math.tan(s0.gamma) / self.params.wheelbase
@@ -507,6 +597,9 @@ class FormationTask:
         self.switches: list[ShapeSwitch] = []
         self.targets = np.zeros((self.n, 6))
         """Each follower's target (x_T, y_T, theta_T, v_T, omega_T, c_T) in the world frame."""
+        self.target_velocities = np.zeros((self.n, 2))
+        """Each target's velocity over the ground (vx, vy), world frame, in m/s: in formation mode
+        d/dt of eq. 15, the node's own motion of eq. 20-21 included (eq. 17 leaves it out)."""
         self.nodes = np.zeros((self.n, 2))
         """Each follower's current node (h, l), in m (platoon: (-s, 0), s behind the leader)."""
         self.wide = scenario.formation
@@ -543,13 +636,14 @@ class FormationTask:
         """Pure-pursuit (v_cmd, gamma_cmd) of the scripted leader toward its reference path."""
         s = world.vehicles[0]
         path, cfg = self.path, self.config
-        i = self.leader_index
-        j = min(int(np.searchsorted(path.s, path.s[i] + cfg.lookahead)), len(path) - 1)
-        dx, dy = path.x[j] - s.x, path.y[j] - s.y
+        # The aim point moves continuously along the path (interpolated in arc length): aiming at
+        # path samples would step the steering every few control periods, and c_L_dot with it.
+        px, py = path.point_at(self.leader_s + cfg.lookahead)
+        dx, dy = px - s.x, py - s.y
         lateral = -math.sin(s.theta) * dx + math.cos(s.theta) * dy
         kappa = 2.0 * lateral / max(dx * dx + dy * dy, 1e-6)
         gamma = math.atan(self.params.wheelbase * kappa)
-        remaining = max(path.s_end - path.s[i], 0.0)
+        remaining = max(path.s_end - self.leader_s, 0.0)
         v = min(cfg.leader_speed, max(CREEP_SPEED, math.sqrt(2.0 * cfg.braking * remaining)))
         return v, gamma
 
@@ -562,6 +656,7 @@ class FormationTask:
         self.c_L_dot = (c - self.c_L) / dt
         self.c_L = c
         self.leader_index = self.path.project(lead.x, lead.y, self.leader_index)
+        self.leader_s = self.path.locate(lead.x, lead.y, self.leader_index)
         self.waypoint_event = self.waypoints.update(lead.x, lead.y, lead.theta)
         self.clock += abs(lead.v) * dt / self.config.leader_speed
         switch = self._maybe_switch(world) if self._switching else None
@@ -578,8 +673,10 @@ class FormationTask:
 
     def _maybe_switch(self, world: World) -> ShapeSwitch | None:
         cfg = self.config
-        s_lead = float(self.path.s[self.leader_index])
-        ahead = s_lead + cfg.switch_lookahead
+        s_lead = self.leader_s
+        # The look-ahead covers the real path only: not its straight extension past the final
+        # waypoint, which the formation never drives (the leader stops on the final waypoint).
+        ahead = min(s_lead + cfg.switch_lookahead, self.path.s_end)
         if self.shape == self.wide:
             if not self._blocked(s_lead + self._wide_rear - cfg.pass_margin, ahead):
                 return None
@@ -608,15 +705,23 @@ class FormationTask:
     def _compute_targets(self, world: World) -> None:
         lead = world.vehicles[0]
         out = self.targets
+        velocity = self.target_velocities
         if self.mode == "formation":
             nodes = self.schedule.nodes(self.clock)
             self.nodes = nodes
+            # (h_dot, l_dot) of eq. 21 over real time: the schedule runs on the leader clock tau.
+            rates = self.schedule.rates(self.clock) * (abs(lead.v) / self.config.leader_speed)
             omega = lead.v * self.c_L
             pose = (lead.x, lead.y, lead.theta)
+            cos_l, sin_l = math.cos(lead.theta), math.sin(lead.theta)
             for k in range(self.n):
                 h, l = float(nodes[k, 0]), float(nodes[k, 1])
                 t = virtual_target_from_curvature(pose, lead.v, omega, self.c_L, self.c_L_dot, h, l)
                 out[k] = (t.x, t.y, t.theta, t.v, t.omega, target_curvature(h, l, self.c_L, t.v, t.omega))
+                # d/dt of eq. 15: the rigid node's velocity plus the node's own motion in the frame.
+                u_h = lead.v - l * omega + float(rates[k, 0])
+                u_l = h * omega + float(rates[k, 1])
+                velocity[k] = (cos_l * u_h - sin_l * u_l, sin_l * u_h + cos_l * u_l)
             return
         history, cfg = self.history, self.config
         d = cfg.platoon_distance
@@ -637,6 +742,7 @@ class FormationTask:
             self._platoon_s[k] = s
             p = history.pose_behind(s)
             out[k] = (p.x, p.y, p.theta, v_T, v_T * p.curvature, p.curvature)
+            velocity[k] = (v_T * math.cos(p.theta), v_T * math.sin(p.theta))
             self.nodes[k] = (-s, 0.0)
 
     # -------------------------------------------------------------------------- reward

@@ -60,6 +60,19 @@ def _sinc(x: float) -> float:
     return math.sin(x) / x
 
 
+def arc_point(x0: float, y0: float, start_tangent: float, turn: float, length: float, u: float) -> tuple[float, float]:
+    """(x, y) at the fraction u (0 to 1) of a circular arc of ``length`` (m) from (x0, y0) (m).
+
+    The arc leaves (x0, y0) along ``start_tangent`` and its tangent turns by ``turn`` (rad, a
+    straight line for 0): the partial chord is ``u length sinc(u turn / 2)``, along
+    ``start_tangent + u turn / 2``.
+    """
+    phi = u * turn
+    partial_chord = u * length * _sinc(0.5 * phi)
+    direction = start_tangent + 0.5 * phi
+    return x0 + partial_chord * math.cos(direction), y0 + partial_chord * math.sin(direction)
+
+
 class PathHistory:
     """The leader's recent path, indexed by arc length behind its current position."""
 
@@ -196,14 +209,11 @@ class PathHistory:
         x0, y0 = float(self._x[k - 1]), float(self._y[k - 1])
         turn = float(self._theta[k] - self._theta[k - 1])
         chord_direction = math.atan2(float(self._y[k]) - y0, float(self._x[k]) - x0)
-        start_tangent = chord_direction - 0.5 * turn
-        phi = u * turn
-        partial_chord = u * length * _sinc(0.5 * phi)
-        direction = start_tangent + 0.5 * phi
+        x, y = arc_point(x0, y0, chord_direction - 0.5 * turn, turn, length, u)
         return PathPoint(
-            x0 + partial_chord * math.cos(direction),
-            y0 + partial_chord * math.sin(direction),
-            wrap_angle(float(self._theta[k - 1]) + phi),
+            x,
+            y,
+            wrap_angle(float(self._theta[k - 1]) + u * turn),
             float(self._speed[k - 1] + u * (self._speed[k] - self._speed[k - 1])),
             float(self._kappa[k]),
         )

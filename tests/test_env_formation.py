@@ -23,7 +23,8 @@ from mca_gym.formation_scenario import (
     load_formation_scenario,
     parse_formation_scenario,
 )
-from mca_gym.formation_task import ReferencePath
+from mca_gym.formation import formation_nodes
+from mca_gym.formation_task import ReferencePath, default_k_r
 from mca_gym.generator import SUITES
 from mca_gym.sensors import nearest_obstacles
 from mca_gym.vehicle import VehicleParams
@@ -222,8 +223,10 @@ def test_narrow_passage_switches_triangle_line_triangle_with_continuous_targets(
     assert worst < 0.5  # nothing like a node jump (metres)
 
 
-def test_new_targets_stay_ahead_on_a_straight_path():
-    """Sec. IV: a follower must never drive back to a new target, so no target moves backwards."""
+def test_new_targets_stay_ahead_and_within_v_max_on_a_straight_path():
+    """Sec. IV: a follower must never drive back to a new target, so no target moves backwards;
+    and no target outruns v_max, longitudinal and lateral motion together (the rear node of
+    line -> triangle moved at 2.15 m/s when only the longitudinal node speed was bounded)."""
     scenario = {
         "start": [0.0, 0.0, 0.0],
         "waypoints": [[90.0, 0.0], [120.0, 0.0]],
@@ -234,10 +237,38 @@ def test_new_targets_stay_ahead_on_a_straight_path():
     steps = drive(env)
     assert [(e.former, e.new) for e in env.formation_task.switches] == [("triangle", "line"), ("line", "triangle")]
     assert steps[-1][4]["follower_0"]["is_success"]
+    fastest = 0.0
     for (_, _, _, _, before), (_, _, _, _, after) in zip(steps[1:-1], steps[2:]):
         for agent in env.followers:
             forward = after[agent]["target"][0] - before[agent]["target"][0]  # the path runs along +x
             assert forward >= -1e-9, (after[agent]["time"], forward)
+            speed = math.dist(after[agent]["target"][:2], before[agent]["target"][:2]) / env.control_period
+            fastest = max(fastest, speed)
+    assert 1.9 < fastest <= env.vehicle_params.v_max + 1e-9  # the bound is reached, not exceeded
+
+
+def test_default_k_r_bounds_the_node_speed_in_both_axes_by_hand():
+    """At cruise v = 1 m/s, a node switching by e = (e_h, e_l) moves at (v + g e_h, g e_l),
+    g = k_r exp(-k_r (t - t_r)). Triangle <-> line: the binding node is the rear one going
+    (-10, 0) -> (-5, -4), e = (5, -4): |(1 + 5 k, -4 k)| = 2 gives 41 k^2 + 10 k - 3 = 0,
+    k = (sqrt(148) - 5) / 41 = 0.17477 1/s (the other bounds: 1 / 5 for the node sliding back,
+    sqrt(48) / 16 for a purely lateral move)."""
+    shapes = [formation_nodes("triangle", 2), formation_nodes("line", 2)]
+    k_r = default_k_r(shapes, leader_speed=1.0, v_max=2.0)
+    assert k_r == pytest.approx((math.sqrt(148.0) - 5.0) / 41.0, rel=1e-12)
+    fastest = 0.0
+    for a in shapes:
+        for b in shapes:
+            for e_h, e_l in b - a:
+                for g in np.linspace(0.0, k_r, 11):
+                    assert 1.0 + g * e_h >= 0.0  # never backwards over the ground
+                    fastest = max(fastest, math.hypot(1.0 + g * e_h, g * e_l))
+    assert fastest == pytest.approx(2.0, rel=1e-12)
+    # With room to spare the cap K_R_DEFAULT = 0.2 applies; v_max <= leader_speed leaves the
+    # backward bound alone (1 / 5 here, from the node sliding back by 5 m).
+    assert default_k_r(shapes, leader_speed=1.0, v_max=3.0) == pytest.approx(0.2)
+    assert default_k_r(shapes, leader_speed=1.0, v_max=1.0) == pytest.approx(0.2)
+    assert default_k_r(shapes, leader_speed=0.5, v_max=1.0) == pytest.approx(0.5 * k_r, rel=1e-12)  # speeds halved
 
 
 def test_no_switch_where_the_triangle_fits():
@@ -245,6 +276,22 @@ def test_no_switch_where_the_triangle_fits():
     steps = drive(env, seed=4)
     assert {i["formation"] for s in steps for i in s[4].values()} == {"triangle"}
     assert steps[-1][4]["follower_0"]["is_success"]
+
+
+def test_no_switch_for_an_obstacle_past_the_final_waypoint():
+    """The passage look-ahead covers the real path only, not its straight extension past the
+    final waypoint (15 of the first 100 validation "obstacles" layouts switched near their end)."""
+    scenario = dict(SCENARIO, waypoints=[[20.0, 0.0]], obstacles=[{"center": [23.0, 4.5], "axes": [1.0, 1.0]}])
+    env = formation_v0.parallel_env(scenario=scenario)
+    steps = drive(env)
+    assert steps[-1][4]["follower_0"]["is_success"]
+    task = env.formation_task
+    assert task.switches == []
+    # The extension is blocked for the triangle (3.5 m free on its left, 4 + R_R + 0.5 needed),
+    # well inside the 20 m look-ahead of the leader's whole run; the real path is not.
+    path = task.path
+    blocked = np.flatnonzero(np.diff(task._blocked_count) > 0)
+    assert len(blocked) and path.s[blocked].min() > path.s_end
 
 
 # ------------------------------------------------------------------------------ observations
@@ -279,6 +326,44 @@ def test_observation_at_reset_and_info_keys():
     rays = env.lidar.relative_angles
     ray = int(np.argmin(np.abs(np.remainder(rays - bearing + math.pi, 2 * math.pi) - math.pi)))
     assert o["lidar"][ray] < math.dist((lead.x, lead.y), (v.x, v.y)) - R_R + 0.3
+
+
+def test_observation_has_the_label_and_the_target_velocity_with_the_node_motion():
+    """``label`` is the one-hot of the follower's own slot; ``target_velocity`` is d/dt of the
+    target's position (eq. 15), which during a shape switch includes the node's motion of eq.
+    20-21 that v_T and theta_T (eq. 16-17) leave out."""
+    env = formation_v0.parallel_env(difficulty="narrow", n_followers=3)
+    steps = drive(env, seed=2, max_steps=700)
+    assert env.formation_task.switches  # the record holds a shape switch
+    T = env.control_period
+    switch_times = [e.time for e in env.formation_task.switches]
+    worst, node_motion = 0.0, 0.0
+    for (_, _, _, _, before), (obs, _, _, _, now), (_, _, _, _, after) in zip(steps[1:], steps[2:], steps[3:]):
+        at_switch = any(abs(now["follower_0"]["time"] - t) < 1.5 * T for t in switch_times)  # the rate jumps there
+        for k, agent in enumerate(env.followers):
+            o = obs[agent]
+            np.testing.assert_array_equal(o["label"], np.eye(3)[k])
+            th = now[agent]["pose"][2]
+            c, s = math.cos(th), math.sin(th)
+            world = np.array([c * o["target_velocity"][0] - s * o["target_velocity"][1],
+                              s * o["target_velocity"][0] + c * o["target_velocity"][1]])
+            central = (after[agent]["target"][:2] - before[agent]["target"][:2]) / (2.0 * T)
+            if not at_switch:
+                worst = max(worst, float(np.abs(world - central).max()))
+            theta_T, v_T = now[agent]["target"][2:4]
+            node_motion = max(node_motion, float(np.hypot(*(world - v_T * np.array([math.cos(theta_T), math.sin(theta_T)])))))
+    assert worst < 0.03  # m/s: the central difference's own error (0.022 while the leader accelerates)
+    assert node_motion > 0.5  # m/s: what eq. 16-17 miss during the switch
+    # Platoon: the path point moves at v_T along the path's heading.
+    env = formation_v0.parallel_env(mode="platoon", difficulty="open")
+    obs, _ = env.reset(seed=6)
+    for _ in range(30):
+        obs, *_ , infos = env.step({a: track(obs[a]) for a in env.agents})
+    for agent in env.agents:
+        x_T, y_T, theta_T, v_T = infos[agent]["target"]
+        th = infos[agent]["pose"][2]
+        expected = v_T * np.array([math.cos(theta_T - th), math.sin(theta_T - th)])
+        np.testing.assert_allclose(obs[agent]["target_velocity"], expected, atol=1e-5)
 
 
 def test_flat_observation_unflattens_to_the_dict():
@@ -412,6 +497,70 @@ def test_generator_is_seeded_and_valid(difficulty):
         assert a == generate_formation_scenario(seed, difficulty, n_followers=3)
         assert parse_formation_scenario(a.to_dict(), n_followers=3, vehicle_radius=R_R) == a
     assert generate_formation_scenario(1, difficulty) != generate_formation_scenario(2, difficulty)
+
+
+def test_reference_path_look_ahead_is_continuous_in_arc_length():
+    """point_at interpolates between samples and locate projects onto the segments, so both are
+    continuous (a sample index moves in 0.25 m steps)."""
+    path = ReferencePath((0.0, 0.0), 0.0, np.array([[20.0, 0.0], [20.0, 20.0]]), 10.0, 5.0)
+    assert path.point_at(3.1) == pytest.approx((3.1, 0.0), abs=1e-12)  # on the first leg, between samples
+    assert path.point_at(-2.05) == pytest.approx((-2.05, 0.0), abs=1e-12)  # on the extension behind the start
+    # On the corner arc (centre (10, 10), radius 10, from s = 10): on the circle, not on a chord,
+    # at the angle phi (s sums the chords between samples: 1 - 0.025^2 / 24 of the arc length).
+    for phi in (0.13, 0.71, 1.3):
+        x, y = path.point_at(10.0 + 10.0 * phi)
+        assert math.hypot(x - 10.0, y - 10.0) == pytest.approx(10.0, abs=1e-9)
+        assert math.hypot(x - 10.0 - 10.0 * math.sin(phi), y - 10.0 + 10.0 * math.cos(phi)) < 5e-4
+    # Beyond the ends: the ends (the extension past the final waypoint runs 10 m along +y).
+    assert path.point_at(1e3) == pytest.approx((20.0, 30.0), abs=1e-9)
+    assert path.point_at(-1e3) == pytest.approx((-5.0, 0.0), abs=1e-9)
+    # locate inverts point_at everywhere, and reads the arc length of a point off the path: on
+    # the straight at its abscissa, on the arc at its angle about the centre (10, 10).
+    hint = 0
+    for s in np.linspace(-4.9, path.s_end + 9.9, 777):
+        x, y = path.point_at(float(s))
+        hint = path.project(x, y, hint)
+        assert path.locate(x, y, hint) == pytest.approx(s, abs=1e-9)
+    assert path.locate(3.1, 1.0, path.project(3.1, 1.0, 0)) == pytest.approx(3.1, abs=1e-12)
+
+    def at_angle(r: float) -> float:
+        x, y = 10.0 + r * math.sin(0.4), 10.0 - r * math.cos(0.4)
+        return path.locate(x, y, path.project(x, y, 0))
+
+    assert at_angle(10.0) == pytest.approx(10.0 + 10.0 * 0.4, abs=2e-4)
+    assert at_angle(9.0) == pytest.approx(at_angle(10.0), abs=1e-9)
+    assert at_angle(11.5) == pytest.approx(at_angle(10.0), abs=1e-9)
+
+
+def test_scripted_leader_steers_smoothly_and_targets_do_not_spike():
+    """The scripted leader aims at a point interpolated along its path: aiming at path samples
+    made its steering a staircase (a step every 2-3 control periods), and the one-step change
+    of c_L in eq. 19 made every target's omega_T and c_T spike (c_T -0.14 and +0.01 1/m on
+    consecutive steps in a 10 m turn, for a node 5 m behind)."""
+    turn = 0.6
+    scenario = dict(SCENARIO, waypoints=[[25.0, 0.0], [25.0 + 60.0 * math.cos(turn), 60.0 * math.sin(turn)]],
+                    obstacles=[], walls=[], narrow_formation=None)
+    env = formation_v0.parallel_env(scenario=scenario)
+    env.reset(seed=0)
+    task, lead = env.formation_task, env.world.vehicles[0]
+    stand = {a: np.array([-1.0, 0.0], np.float32) for a in env.agents}  # the followers stay put
+    gamma, c_T, omega_T = [], [], []
+    for _ in range(450):
+        env.step(stand)
+        if lead.v > 0.95 * env.task_config.leader_speed:  # at cruise
+            gamma.append(lead.gamma)
+            c_T.append(task.targets[:, 5].copy())
+            omega_T.append(task.targets[:, 4].copy())
+    turning = np.abs(np.array(gamma)) > 0.02
+    assert turning.sum() > 50  # the turn is in the record
+    d_gamma = np.diff(gamma)[turning[1:]]
+    # No stair (a step of ~5e-3 rad every 2-3 periods, nothing between): the steering's change
+    # per step itself changes little from step to step.
+    assert np.abs(np.diff(d_gamma)).max() < 1e-3  # rad per step^2
+    # No spikes: c_T and omega_T change by no more than they did the step before, give or take
+    # 0.02 (where the turn begins and ends they change steadily, by up to 0.03 per step).
+    assert np.abs(np.diff(c_T, 2, axis=0)).max() < 0.02  # 1/m per step^2
+    assert np.abs(np.diff(omega_T, 2, axis=0)).max() < 0.02  # rad/s per step^2
 
 
 def test_reference_path_rounds_corners():

@@ -135,10 +135,15 @@ def test_state_is_checked_and_episode_start_clears_it():
     with pytest.raises(ValueError, match="state"):
         policy.predict(o, state=np.zeros(STATE_SIZE + 1))
     np.testing.assert_allclose(policy.predict(o, state=np.full(STATE_SIZE, np.nan))[0], fresh)
-    moved = memory.copy()
-    moved[1] -= 0.2  # a node that moved 0.2 m forward in the last period: 2 m/s more target speed
-    assert policy.predict(o, state=moved)[0][0] > fresh[0] + 0.05
-    np.testing.assert_allclose(policy.predict(o, state=moved, episode_start=np.array([True]))[0], fresh)
+    bent = memory.copy()
+    bent[1] += 0.05  # a filtered leader curvature 0.05 1/m off: another set-point heading (item 1)
+    assert abs(policy.predict(o, state=bent)[0][1] - fresh[1]) > 0.01
+    np.testing.assert_allclose(policy.predict(o, state=bent, episode_start=np.array([True]))[0], fresh)
+    # Item 2 reads the node's own motion off target_velocity: a node moving forward at 2 m/s in
+    # the leader's frame asks for more speed.
+    vx, vy = o["neighbours"][0, 2:4]
+    ahead = dict(o, target_velocity=o["target_velocity"] + 2.0 * np.array([vx, vy], np.float32) / math.hypot(vx, vy))
+    assert policy.predict(ahead, state=memory)[0][0] > policy.predict(o, state=memory)[0][0] + 0.05
 
 
 def _singular_observations(layout):
@@ -222,9 +227,11 @@ def test_steering_rate_settles_near_zero_after_a_turn():
 
     The actuator allows 1 rad/s; a follower that bangs the steering between its rate limits has
     an RMS steering rate of tenths of rad/s (the raw observed target, ``leader_state=False``,
-    gives 0.4 rad/s here, from the spikes of c_T and the steps of theta_T, see the module
-    docstring). Tracking the turn itself needs a few hundredths. 25 s after the turn only the
-    leader's residual corrections are left: the measured rate is below 1e-4 rad/s.
+    gave 0.54 rad/s over the first 40 s here when the scripted leader's steering was a
+    staircase; 0.066 rad/s with its smooth pure pursuit, twice the 0.034 rad/s of the target
+    re-derived from the leader's state). Tracking the turn itself needs a few hundredths. 25 s
+    after the turn only the leader's residual corrections are left: the measured rate is below
+    1e-4 rad/s.
     """
     env = formation_v0.parallel_env(scenario=TURN_THEN_STRAIGHT, max_cycles=700)
     r = run(env)
@@ -234,8 +241,10 @@ def test_steering_rate_settles_near_zero_after_a_turn():
     assert np.sqrt(np.mean(rate[late] ** 2)) < 5e-3
     assert np.sqrt(np.mean(rate**2)) < 0.1
     assert r["error"][late].max() < 0.05
+    # The check sees roughness when there is some: the raw target's, over the first 40 s.
+    first = r["time"] <= 40.0 + 1e-9
     raw = run(formation_v0.parallel_env(scenario=TURN_THEN_STRAIGHT, max_cycles=400), config=FormationConfig(leader_state=False))
-    assert np.sqrt(np.mean(raw["steering_rate"] ** 2)) > 0.2  # the check sees chattering when there is some
+    assert np.sqrt(np.mean(raw["steering_rate"] ** 2)) > 1.5 * np.sqrt(np.mean(rate[first] ** 2))
 
 
 def test_follower_ahead_of_its_target_slows_down_instead_of_circling():

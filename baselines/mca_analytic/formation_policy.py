@@ -6,25 +6,25 @@ from the observation), tracked by the common control law (eq. 10-13 with the tar
 c_T); obstacles are avoided by elliptic limit cycles under the hierarchical action selection. Both
 are :func:`baselines.mca_analytic.selection.mca_command`, called unchanged. This module is the
 "Dynamic target reaching set-point" block of Fig. 14 and a speed supervisor: what a *follower*
-needs that a single vehicle reaching waypoints does not. Items 1-2 use the previous step (SB3's
-recurrent ``state``: pass it back); without it the filter of item 1 and item 2 are off.
+needs that a single vehicle reaching waypoints does not. The filter of item 1 uses the previous
+step (SB3's recurrent ``state``: pass it back); without it the filter is off.
 
 1. The leader's curvature, read from its state (formation mode).
    The observed ``c_T = omega_T / v_T`` contains ``beta_dot = h c_L_dot / (...)`` (eq. 18-19),
-   with ``c_L_dot`` a one-step finite difference of the leader's curvature. The scripted leader's
-   pure pursuit aims at a path *sample*, so its steering is a staircase that steps every 2-3
-   control periods; ``c_L_dot``, hence ``omega_T`` and ``c_T``, spike (c_T = -0.2 1/m and
-   +0.008 1/m on consecutive steps for a node 5 m behind), and ``theta_T = theta_L + beta``
-   (eq. 16) steps by ~0.02 rad with every step of ``c_L``. Eq. 13 turns both into steering: fed
-   the raw target, the law bangs the steering between its rate limits in every turn (with items
-   1-2 off, the RMS steering rate is 0.47 rad/s over the first 100 validation layouts, and still
-   0.096 rad/s once settled on straights; with them 0.15 and 0.0017 rad/s). Here the leader's
+   with ``c_L_dot`` a one-step finite difference of the leader's curvature: any roughness of the
+   leader's steering reaches ``omega_T`` and ``c_T`` amplified by |h| / T_s, and
+   ``theta_T = theta_L + beta`` (eq. 16) moves with every change of ``c_L``. Eq. 13 turns both
+   into steering. (With a former scripted leader whose pure pursuit aimed at path *samples*,
+   a staircase steering, c_T was -0.2 1/m and +0.008 1/m on consecutive steps for a node 5 m
+   behind; fed that raw target the law banged the steering between its rate limits in every
+   turn: with items 1-2 off 0.47 rad/s RMS over the first 100 validation layouts, 0.096 rad/s
+   settled on straights; with them 0.15 and 0.0017 rad/s.) Here the leader's
    heading is the direction of its velocity (row 0 of ``neighbours``: the tricycle's reference
    point moves along its heading), the node (h, l) is the target's position in the leader's
    frame, and ``beta = theta_T - theta_L`` gives ``c_L = sin(beta) / (h cos(beta) + l sin(beta))``
    (eq. 16 solved for c_L; ``omega_T / v_L`` for a node abreast of the leader, where beta_dot =
    0). A
-   first-order filter (``curvature_time_constant``) smooths the staircase, and the target's
+   first-order filter (``curvature_time_constant``) smooths what roughness is left, and the target's
    heading, speed and path curvature are re-derived from eq. 15-17 with the filtered curvature:
    velocity ``v_L (1 - l c_L, h c_L)`` in the leader's frame, ``c_T = c_L / |(1 - l c_L, h c_L)|``.
    While the leader (nearly) stands still its heading is unknown: the observed target is used.
@@ -33,12 +33,14 @@ recurrent ``state``: pass it back); without it the filter of item 1 and item 2 a
    Eq. 16-17 give the velocity of a *fixed* node; while the shape switches the node also moves in
    the leader's frame at ``(h_dot, l_dot)`` (eq. 21 as read in :mod:`mca_gym.formation`:
    ``k_r e_f exp(-k_r (t - t_r))``, up to 1 m/s backwards and 0.8 m/s sideways with the
-   defaults), which the observed ``v_T`` and ``theta_T`` leave out. The policy differences the
-   node over one control period and adds ``R(theta_L) (h_dot, l_dot)`` to the node's velocity;
-   the set-point's heading and speed are that velocity's direction and norm. Without it the
-   follower whose node slides back (triangle -> line) keeps the leader's speed, overtakes its
-   target and must wait for it (first 100 validation layouts: worst-50% formation error 0.40 m
-   without, 0.165 m with the node's motion).
+   defaults), which the observed ``v_T`` and ``theta_T`` leave out. The observation's
+   ``target_velocity`` is the target's full velocity (d/dt of eq. 15); turned into the leader's
+   frame, less the fixed node's ``v_L (1 - l c_L, h c_L)`` (the unfiltered c_L of item 1), it
+   gives ``(h_dot, l_dot)``, which is added to the node's velocity of item 1; the set-point's
+   heading and speed are that velocity's direction and norm. Without it the follower whose node
+   slides back (triangle -> line) keeps the leader's speed, overtakes its target and must wait
+   for it (first 100 validation layouts, when the node's motion was differenced over one step:
+   worst-50% formation error 0.40 m without, 0.165 m with it).
 
 3. A target near, beside or behind the follower (condition (9) and the stopped car).
    In the target's frame the follower is at (xi, eta) (xi > 0: ahead of it). Condition (9) holds
@@ -113,10 +115,10 @@ from mca_gym.vehicle import VehicleParams, command_to_action
 #: Whether :func:`mca_command` takes the obstacles' velocities (the moving-obstacle extension).
 _TAKES_VELOCITIES = "obstacle_velocities" in inspect.signature(mca_command).parameters
 
-#: Columns of the per-observation memory kept in ``state``: valid flag, node h and l (m) and the
-#: filtered leader curvature (1/m) of the previous step.
-STATE_SIZE = 4
-_STATE_VALID, _STATE_H, _STATE_L, _STATE_C = 0, 1, 2, 3
+#: Columns of the per-observation memory kept in ``state``: valid flag and the filtered leader
+#: curvature (1/m) of the previous step (item 1).
+STATE_SIZE = 2
+_STATE_VALID, _STATE_C = 0, 1
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,8 @@ class FormationConfig:
     curvature_time_constant: float = 0.25
     """Item 1: time constant in s of the first-order filter on the leader's curvature; 0: none.
     On the first 100 validation layouts 0 / 0.25 / 0.5 s gave a worst-50% formation error of
-    0.158 / 0.165 / 0.175 m and a settled steering rate of 0.0046 / 0.0017 / 0.0011 rad/s."""
+    0.158 / 0.165 / 0.175 m and a settled steering rate of 0.0046 / 0.0017 / 0.0011 rad/s (with
+    the former stair-stepping scripted leader and the node's motion differenced over a step)."""
     node_rate: bool = True
     """Item 2: add the node's own motion (h_dot, l_dot) to the target's velocity."""
     lead: float = 1.0
@@ -160,7 +163,7 @@ class FormationConfig:
     min_leader_speed: float = 0.05
     """Leader speed in m/s below which its heading is not read from its velocity (items 1-2)."""
     max_node_rate: float = 5.0
-    """Node rates above this (m/s) are discarded as glitches (item 2)."""
+    """Node rates above this (m/s) are discarded, as no node motion (item 2: c_L clipped by its guard)."""
 
     def __post_init__(self) -> None:
         require_positive("FormationConfig", self, ("lead", "yield_horizon", "emergency_horizon", "min_leader_speed", "max_node_rate"))
@@ -194,9 +197,9 @@ class MCAFormationPolicy:
 
     ``predict`` takes one follower's observation (or a batch of them), Dict or flat, in the
     layout of :class:`mca_gym.formation_task.FollowerObservationLayout`, and returns SB3-style
-    ``(action, state)``: ``state`` holds each observation's node estimate of the previous call
-    (item 2); pass it back with the next observation of the same follower (None starts afresh;
-    ``episode_start`` True for a row discards its memory).
+    ``(action, state)``: ``state`` holds each observation's filtered leader curvature of the
+    previous call (item 1); pass it back with the next observation of the same follower (None
+    starts afresh; ``episode_start`` True for a row discards its memory).
     """
 
     observation_format = "dict"
@@ -272,9 +275,12 @@ class MCAFormationPolicy:
             if was_valid and cfg.curvature_time_constant > 0.0:
                 c_f = memory[_STATE_C] + dt / (cfg.curvature_time_constant + dt) * (c_raw - memory[_STATE_C])
             h_dot = l_dot = 0.0
-            if was_valid and cfg.node_rate:
-                h_dot = (h - memory[_STATE_H]) / dt
-                l_dot = (l - memory[_STATE_L]) / dt
+            if cfg.node_rate:
+                # The target's observed velocity in the leader's frame, less the rigid node's
+                # (eq. 17 with the unfiltered curvature), is the node's own motion (eq. 20-21).
+                vx_t, vy_t = (_finite(float(q)) for q in fields["target_velocity"])
+                h_dot = cl * vx_t + sl * vy_t - v_l * (1.0 - l * c_raw)
+                l_dot = -sl * vx_t + cl * vy_t - v_l * h * c_raw
                 if math.hypot(h_dot, l_dot) > cfg.max_node_rate:  # not a node's motion: ignore
                     h_dot = l_dot = 0.0
             # eq. 15-17 of the node with the filtered curvature, plus the node's own motion
@@ -286,7 +292,7 @@ class MCAFormationPolicy:
                 cos_t, sin_t = math.cos(theta_t), math.sin(theta_t)
                 v_t = v_node
             c_t = c_f / max(math.hypot(1.0 - l * c_f, h * c_f), 1e-6)
-            memory[_STATE_VALID], memory[_STATE_H], memory[_STATE_L], memory[_STATE_C] = 1.0, h, l, c_f
+            memory[_STATE_VALID], memory[_STATE_C] = 1.0, c_f
 
         # Item 3: the follower in the target's frame; the set-point moved ahead of it if needed.
         xi = -(cos_t * x_t + sin_t * y_t)  # the ego (origin) relative to the target, along theta_T
@@ -386,7 +392,7 @@ class MCAFormationPolicy:
     ) -> tuple[np.ndarray, np.ndarray]:
         """SB3's predict: actions of shape (2,) for one observation, (n, 2) for a batch.
 
-        The policy is deterministic. ``state`` is the memory of item 2: (STATE_SIZE,) for one
+        The policy is deterministic. ``state`` is the memory of item 1: (STATE_SIZE,) for one
         observation, (n, STATE_SIZE) for a batch, or None; the updated memory is returned.
         """
         if isinstance(observation, Mapping):

@@ -34,8 +34,10 @@ Action Space
 Observation Space
     Followers: a Dict (``observation_format="dict"``) or the same values as one flat Box
     (``"flat"``), laid out by :class:`mca_gym.formation_task.FollowerObservationLayout` (ego
-    speed and steering; the virtual target in the ego frame with v_T, omega_T, c_T; the other
-    vehicles' positions and velocities; the K nearest obstacle ellipses with mask; the lidar).
+    speed and steering; the virtual target in the ego frame with v_T, omega_T, c_T; the target's
+    velocity over the ground, the node's motion during a shape switch included; a one-hot of the
+    follower's own label; the other vehicles' positions and velocities; the K nearest obstacle
+    ellipses with mask; the lidar).
     A learning leader observes MCAWaypoint's :class:`mca_gym.observation.ObservationLayout`.
 
 Rewards
@@ -487,7 +489,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
                 out["leader"] = obs
         layout = self.follower_layout
         block = np.zeros((self.n_followers, layout.size), dtype=np.float32)
-        follower_observations(block, layout.slices, world, ft.targets, self.lidar, k)
+        follower_observations(block, layout.slices, world, ft.targets, ft.target_velocities, self.lidar, k)
         block.clip(*self._follower_clip, out=block)
         for j, name in enumerate(self.followers):
             out[name] = layout.unflatten(block[j]) if dict_format else block[j]
