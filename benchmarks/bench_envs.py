@@ -47,8 +47,11 @@ def median_rate(run: Callable[[], int], repeats: int) -> float:
 def env_rate(env_id: str, steps: int, repeats: int, **kwargs) -> float:
     """Steps per second of one environment with random actions (resets included)."""
     env = gym.make(env_id, **kwargs)
+    if isinstance(env.action_space, gym.spaces.Discrete):
+        actions = np.random.default_rng(0).integers(0, env.action_space.n, steps).tolist()
+    else:
+        actions = np.random.default_rng(0).uniform(-1, 1, (steps, 2)).astype(np.float32)
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, (steps, 2)).astype(np.float32)
 
     def run() -> int:
         for a in actions:
@@ -70,22 +73,6 @@ def vector_rate(env_id: str, n_envs: int, steps: int, repeats: int) -> float:
         for a in actions:
             envs.step(a)
         return len(actions) * n_envs
-
-    return median_rate(run, repeats)
-
-
-def cartpole_rate(steps: int, repeats: int) -> float:
-    """Steps per second of CartPole-v1 (``gym.make`` defaults) with random actions, resets included."""
-    env = gym.make("CartPole-v1")
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).integers(0, 2, steps).tolist()
-
-    def run() -> int:
-        for a in actions:
-            _, _, term, trunc, _ = env.step(a)
-            if term or trunc:
-                env.reset()
-        return steps
 
     return median_rate(run, repeats)
 
@@ -166,7 +153,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="runs per figure (the median is printed)")
     args = parser.parse_args()
     print(f"mca_gym {mca_gym.__version__}: median of {args.repeats} runs of {args.steps} steps")
-    cartpole = cartpole_rate(4 * args.steps, args.repeats)
+    cartpole = env_rate("CartPole-v1", 4 * args.steps, args.repeats)
     print(f"{'CartPole-v1':28s} {cartpole:10.0f} {'':18s} {'x1.0':>12s}")
     print(f"{'env':28s} {'steps/s':>10s} {'vector x4 steps/s':>18s} {'CartPole / it':>12s}")
     for env_id in sorted(WAYPOINT_VARIANTS):
