@@ -25,6 +25,9 @@ import numpy as np
 import mca_gym  # noqa: F401
 from mca_gym.generator import suite_seeds
 
+MAX_EPISODE_STEPS = 20_000
+"""Bound of an episode's loop, in steps (the generated layouts truncate after a few thousand)."""
+
 
 def side_by_side(env_id: str, n_envs: int, steps: int, policy, seed: int = 0) -> dict[str, float]:
     """Step both envs ``steps`` env-steps in all; see the module docstring."""
@@ -81,21 +84,21 @@ def mca_suite(env_id: str, seeds: list[int], policy) -> dict[str, object]:
     done = np.zeros(n, dtype=bool)
     success, collision = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     length = np.zeros(n, dtype=int)
-    while not done.all():
+    for _ in range(MAX_EPISODE_STEPS):  # every layout truncates well before
         obs, _, term, trunc, info = native.step(policy.predict(obs)[0])
         live = ~done
         success |= live & info["is_success"]
         collision |= live & info["collision"]
         length += live
         done |= term | trunc
+        if done.all():
+            break
     ref = []
     for s in seeds:
         env = gym.make(env_id, observation_format="flat")
         o, _ = env.reset(seed=0, options={"layout_seed": int(s)})
-        k = 0
-        while True:
+        for k in range(1, MAX_EPISODE_STEPS + 1):
             o, _, term, trunc, info = env.step(policy.predict(o)[0])
-            k += 1
             if term or trunc:
                 break
         ref.append((bool(info["is_success"]), bool(info["collision"]), k))

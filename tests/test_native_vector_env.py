@@ -124,42 +124,13 @@ def test_parity_through_autoresets():
     assert n_truncated == 4  # at steps 5 and 11, after the reset step 6
 
 
-def mca_episodes(seeds, vectorized: bool):
-    """(successes, collisions, episode lengths) of MCAPolicy on the given layouts."""
+def test_mca_policy_same_successes_and_collisions_on_validation_layouts():
     from baselines.mca_analytic import MCAPolicy
+    from benchmarks.native_parity import mca_suite
 
     policy = MCAPolicy.from_env(gym.make("MCAWaypoint-v0"))
-    if not vectorized:
-        out = []
-        for s in seeds:
-            env = gym.make("MCAWaypoint-v0", observation_format="flat")
-            obs, _ = env.reset(seed=0, options={"layout_seed": int(s)})
-            for n in range(1, 5000):
-                obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
-                if term or trunc:
-                    break
-            out.append((info["is_success"], info["collision"], n))
-        return [sum(o[0] for o in out), sum(o[1] for o in out), [o[2] for o in out]]
-    k = len(seeds)
-    env = native(n=k, autoreset_mode="Disabled")
-    obs, _ = env.reset(seed=0, options={"layout_seed": np.array(seeds)})
-    done, success, collision = (np.zeros(k, dtype=bool) for _ in range(3))
-    length = np.zeros(k, dtype=int)
-    for _ in range(5000):
-        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
-        live = ~done
-        success |= live & info["is_success"]
-        collision |= live & info["collision"]
-        length += live
-        done |= term | trunc
-        if done.all():
-            break
-    return [int(success.sum()), int(collision.sum()), length.tolist()]
-
-
-def test_mca_policy_same_successes_and_collisions_on_validation_layouts():
-    seeds = suite_seeds("validation")[:6]
-    assert mca_episodes(seeds, vectorized=True) == mca_episodes(seeds, vectorized=False)
+    result = mca_suite("MCAWaypoint-v0", suite_seeds("validation")[:6], policy)
+    assert result["native"] == result["pymunk"] and result["same_lengths"]
 
 
 @pytest.mark.parametrize("env_id", IDS)
