@@ -33,6 +33,7 @@ SHORT = {
     "obstacles": [{"center": [12.0, 8.0], "axes": [1.0, 1.0]}],
     "time_limit": 0.5,
 }
+OTHER_SIZES = {"sensors": {"n_rays": 12, "n_obstacles": 7, "max_range": 6.0}, "n_substeps": 3}
 
 
 def native(env_id="MCAWaypoint-v0", n=4, **kwargs):
@@ -55,14 +56,14 @@ def test_make_vec_builds_the_native_env_for_every_id(env_id):
 
 
 # --------------------------------------------------------------------- parity
-def run_parity(env_id, steps, policy=None, n=4, seed=11):
+def run_parity(env_id, steps, policy=None, n=4, seed=11, **kwargs):
     """Step the native env and N pymunk envs (SyncVectorEnv, same seeds) side by side.
 
     Returns the number of compared env-steps. Each env is compared until its first contact in
     either env (collision flags may disagree inside the polygons' band, after which the two
     episodes may diverge); autoresets draw the same next layouts in both.
     """
-    a_env, b_env = native(env_id, n), pymunk_vec(env_id, n)
+    a_env, b_env = native(env_id, n, **kwargs), pymunk_vec(env_id, n, **kwargs)
     obs_a, info_a = a_env.reset(seed=seed)
     obs_b, info_b = b_env.reset(seed=seed)
     np.testing.assert_allclose(obs_a, obs_b, atol=1e-6)
@@ -104,6 +105,16 @@ def test_parity_with_the_pymunk_env_under_random_actions(env_id):
     assert run_parity(env_id, 150) > 100
 
 
+def test_parity_with_other_sensors_vehicle_and_weights():
+    kwargs = dict(
+        OTHER_SIZES,
+        vehicle={"v_max": 3.0, "accel_max": 2.0, "radius": 1.0},
+        reward_weights={"progress": 2.0, "time": -0.1},
+        safety_margin=0.8,
+    )
+    assert run_parity("MCAWaypoint-v0", 120, **kwargs) > 100
+
+
 def test_parity_through_autoresets():
     # A 0.5 s time limit: every env truncates after 5 steps and is reset (next step) to the same scenario.
     a_env = native(n=2, scenario=SHORT)
@@ -133,11 +144,11 @@ def test_mca_policy_same_successes_and_collisions_on_validation_layouts():
     assert result["native"] == result["pymunk"] and result["same_lengths"]
 
 
-@pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
-def test_numba_backend_equals_the_numpy_backend(env_id, mode):
+@pytest.mark.parametrize("env_id, mode, kwargs", [(i, m, {}) for i in IDS for m in ("NextStep", "SameStep")]
+                         + [("MCAWaypoint-v0", "NextStep", OTHER_SIZES)])
+def test_numba_backend_equals_the_numpy_backend(env_id, mode, kwargs):
     pytest.importorskip("numba")
-    envs = [native(env_id, 6, backend=b, autoreset_mode=mode) for b in ("numpy", "numba")]
+    envs = [native(env_id, 6, backend=b, autoreset_mode=mode, **kwargs) for b in ("numpy", "numba")]
     first = [env.reset(seed=2) for env in envs]
     np.testing.assert_array_equal(first[0][0], first[1][0])
     rng = np.random.default_rng(2)
