@@ -107,7 +107,13 @@ from typing import Any, Mapping
 import numpy as np
 
 from baselines.mca_analytic.limit_cycle import influence_ellipse, is_hindering
-from baselines.mca_analytic.selection import MCAConfig, closest_hindering, mca_command, saturate_and_rate_limit
+from baselines.mca_analytic.selection import (
+    TRACKING_GAINS,
+    MCAConfig,
+    closest_hindering,
+    mca_command,
+    saturate_and_rate_limit,
+)
 from mca_gym.geometry import wrap_angle
 from mca_gym.validation import require_non_negative, require_positive
 from mca_gym.vehicle import VehicleParams, command_to_action
@@ -121,11 +127,20 @@ STATE_SIZE = 2
 _STATE_VALID, _STATE_C = 0, 1
 
 
+def follower_mca_config(control_period: float = 0.1) -> MCAConfig:
+    """The MCA of a follower: moving virtual targets are tracked with :data:`TRACKING_GAINS`
+    and the distance term as printed (the waypoint gains are for static targets far ahead), and
+    a 0.5 m safety margin (the narrow passages were laid out and tuned for it)."""
+    return MCAConfig(
+        control_period=control_period, waypoint_gains=TRACKING_GAINS, distance_scale=math.inf, margin=0.5
+    )
+
+
 @dataclass(frozen=True)
 class FormationConfig:
     """Parameters of the follower's set-point block and speed supervisor (module docstring)."""
 
-    mca: MCAConfig = field(default_factory=MCAConfig)
+    mca: MCAConfig = field(default_factory=lambda: follower_mca_config())
     """The single-vehicle MCA (gains, regularization, recovery, limit cycles, T_s)."""
     leader_state: bool = True
     """Items 1-2: re-derive the target's velocity from the leader's state (formation mode only);
@@ -234,7 +249,7 @@ class MCAFormationPolicy:
                     f"{type(base).__name__} has no {attr}"
                 )
         if config is None:
-            config = FormationConfig(mca=MCAConfig(control_period=base.control_period))
+            config = FormationConfig(mca=follower_mca_config(base.control_period))
         return cls(base.follower_layout, base.vehicle_params, config, getattr(base, "mode", "formation") == "formation")
 
     # ------------------------------------------------------------------ one observation

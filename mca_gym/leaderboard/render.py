@@ -36,10 +36,16 @@ and played with deterministic policy actions.
 
 ## How to read the tables
 
-Each cell is the entry's statistic over all its runs × episodes — the **mean** for the 0/1
+Each cell is the entry's statistic over its runs × episodes — the **mean** for the 0/1
 metrics (success rate, collision rate), the **IQM** (interquartile mean, rliable's 25%
-trimmed mean) for the others — followed by its ratio to the analytic reference (`mca`)
-on the same seeds, `(×ratio)`. The 95% stratified-bootstrap CIs are in each entry's JSON
+trimmed mean) for the others — followed by its ratio to the analytic reference (`mca`),
+`(×ratio)`. Safety and efficiency cells (collisions, clearance, time in margin, time to
+complete) are over all episodes, the ratio on the same seeds. **Smoothness and tracking
+cells** (steering rate, steps at the steering-rate limit, jerk, action smoothness, switch
+distance, target-line distance, formation error) are over the entry's **completed** episodes
+only, and their ratio is **paired**: the entry's completed episodes on the layouts the
+reference also completed, against the reference's on those layouts. A policy that times out
+standing still is therefore not counted as smooth. The 95% stratified-bootstrap CIs are in each entry's JSON
 (`aggregates`) and in the metrics plot. Undefined values (e.g. the time to complete of a
 failed episode) are left out of the statistics; `–` means none was defined.
 
@@ -49,11 +55,13 @@ failed episode) are left out of the statistics; `–` means none was defined.
 
 - SR: success rate (mean of `success`) of the entry.
 - k runs over the K score metrics named above each table (smoothness, tracking, safety and,
-  for MCAWaypoint, efficiency); x_k is the entry's IQM over its runs × episodes, r_k the
-  reference's IQM over the same seeds.
+  for MCAWaypoint, efficiency); x_k and r_k are the entry's and the reference's IQM, compared
+  as the cells are: paired over completed episodes for smoothness and tracking, over the same
+  seeds otherwise.
 - q_k = r_k / x_k for metrics where lower is better (all but `min_clearance_m`),
   q_k = x_k / r_k for `min_clearance_m`; q_k = 1 when equal, {cap:g} when x_k = 0 where lower
-  is better, 0 when x_k is undefined. Terms whose r_k is undefined or ≤ 0 are left out.
+  is better, 0 when x_k is undefined (for a smoothness or tracking metric: the entry completed
+  no layout). Terms whose r_k is undefined or ≤ 0 are left out.
 
 So the reference scores its own success rate, q_k > 1 is better than the reference, a policy
 that never succeeds scores 0 however smooth it is, and no single metric contributes more than
