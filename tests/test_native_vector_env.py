@@ -123,6 +123,9 @@ def test_parity_through_autoresets():
     no = np.zeros(2, dtype=bool)
     n_truncated = 0
     for t in range(13):
+        if t == 2:  # restart env 0 alone: from then on the two envs end their episodes at different steps
+            mask = {"reset_mask": np.array([True, False])}
+            np.testing.assert_allclose(a_env.reset(options=dict(mask))[0], b_env.reset(options=dict(mask))[0], atol=1e-6)
         action = np.full((2, 2), 0.5 if t % 2 else -0.3, dtype=np.float32)
         obs_a, rew_a, term_a, trunc_a, info_a = a_env.step(action)
         obs_b, rew_b, term_b, trunc_b, info_b = b_env.step(action)
@@ -130,9 +133,12 @@ def test_parity_through_autoresets():
         np.testing.assert_allclose(rew_a, rew_b, atol=1e-12)
         np.testing.assert_array_equal(trunc_a, trunc_b)
         np.testing.assert_array_equal(info_a.get("_reward_terms", no), info_b.get("_reward_terms", no))
+        if "reward_terms" in info_b:
+            for key, value in info_b["reward_terms"].items():
+                np.testing.assert_allclose(info_a["reward_terms"][key], value, atol=1e-12)  # zeros where masked off
         np.testing.assert_allclose(info_a["time"], info_b["time"], atol=1e-12)
         n_truncated += int(trunc_a.sum())
-    assert n_truncated == 4  # at steps 5 and 11, after the reset step 6
+    assert n_truncated == 4  # env 1 at steps 5 and 11, env 0 at steps 7 and 13 (after the reset steps)
 
 
 def test_mca_policy_same_successes_and_collisions_on_validation_layouts():

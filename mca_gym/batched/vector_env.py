@@ -275,6 +275,8 @@ class MCAWaypointVectorEnv(VectorEnv):
         info["cost"] = cost
         info = self._masked(info, slice(None))
         if stepped.any():
+            if resetting.any():  # masked-off entries hold zeros, as Gymnasium's vector envs do
+                terms = {key: np.where(stepped, value, 0.0) for key, value in terms.items()}
             info["reward_terms"] = self._masked(terms, stepped)
             info["_reward_terms"] = stepped.copy()
         switched = sw.switched & stepped
@@ -287,10 +289,7 @@ class MCAWaypointVectorEnv(VectorEnv):
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             info = self._reset_same_step(info, np.flatnonzero(done))
-            done_out = done
-        else:
-            done_out = done
-        self._autoreset = done_out.copy()
+        self._autoreset = done  # read by the next step in NEXT_STEP mode only
         return self._obs.copy(), reward, terminated, truncated, info
 
     def _validate_actions(self, actions) -> np.ndarray:
