@@ -72,22 +72,6 @@ def sync_rate(env_id: str, n_envs: int, steps: int, repeats: int) -> float:
     return median_rate(run, repeats)
 
 
-def cartpole_rate(steps: int, repeats: int) -> float:
-    """Steps per second of CartPole-v1 with random actions (resets included)."""
-    env = gym.make("CartPole-v1")
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).integers(0, 2, steps)
-
-    def run() -> int:
-        for a in actions:
-            _, _, term, trunc, _ = env.step(int(a))
-            if term or trunc:
-                env.reset()
-        return steps
-
-    return median_rate(run, repeats)
-
-
 def ppo_rates(env_id: str, timesteps: int, repeats: int) -> list[tuple[str, dict[str, float]]]:
     """(label, median timings) of PPO training, today's path against the native env."""
     from baselines.rl.bench_throughput import measure
@@ -129,7 +113,7 @@ def main() -> None:
                 wall, cpu = native_rate(args.env, n, steps, args.repeats, layout_pool=pool, backend=backend)
                 cells.append(f"{wall:8.0f} (x{wall / single:5.1f}) / {cpu:7.0f}")
         print(f"{n:6d} " + " ".join(f"{c:>26s}" for c in cells))
-    print(f"references: single pymunk env {single:.0f}, CartPole-v1 {cartpole_rate(20 * args.ref_steps, args.repeats):.0f},"
+    print(f"references: single pymunk env {single:.0f}, CartPole-v1 {env_rate("CartPole-v1", 20 * args.ref_steps, args.repeats):.0f},"
           f" SyncVectorEnv of 8 pymunk envs {sync_rate(args.env, 8, args.ref_steps, args.repeats):.0f} steps/s")
     if args.ppo_timesteps:
         print(f"PPO, {args.ppo_timesteps} steps per run, one torch thread, medians of {args.ppo_repeats}:")
