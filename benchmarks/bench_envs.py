@@ -1,6 +1,6 @@
 """Throughput of the environments and of the analytic policy, printed as medians of several runs.
 
-    python -m benchmarks.bench_envs [--steps N] [--repeats R]
+    python -m benchmarks.bench_envs [--steps N] [--repeats R] [--clock wall|cpu]
 
 Figures:
 - env steps per second with uniformly random actions, in one process, for every registered
@@ -34,13 +34,19 @@ import mca_gym
 from mca_gym.registration import WAYPOINT_VARIANTS
 
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+clock = CLOCKS["wall"]
+"""What the rates are timed with (``--clock``): wall time, or this process's CPU time (steadier
+on a machine shared with other jobs, where wall time also counts the waits for a core)."""
+
+
 def median_rate(run: Callable[[], int], repeats: int) -> float:
-    """Median over ``repeats`` of (units done by ``run``) / (seconds it took)."""
+    """Median over ``repeats`` of (units done by ``run``) / (seconds it took, by :data:`clock`)."""
     rates = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         n = run()
-        rates.append(n / (time.perf_counter() - start))
+        rates.append(n / (clock() - start))
     return statistics.median(rates)
 
 
@@ -151,8 +157,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=5000, help="steps per run")
     parser.add_argument("--repeats", type=int, default=5, help="runs per figure (the median is printed)")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="wall", help="time rates by wall or process CPU time")
     args = parser.parse_args()
-    print(f"mca_gym {mca_gym.__version__}: median of {args.repeats} runs of {args.steps} steps")
+    global clock
+    clock = CLOCKS[args.clock]
+    print(f"mca_gym {mca_gym.__version__}: median of {args.repeats} runs of {args.steps} steps, {args.clock} time")
     cartpole = env_rate("CartPole-v1", 4 * args.steps, args.repeats)
     print(f"{'CartPole-v1':28s} {cartpole:10.0f} {'':18s} {'x1.0':>12s}")
     print(f"{'env':28s} {'steps/s':>10s} {'vector x4 steps/s':>18s} {'CartPole / it':>12s}")
