@@ -113,7 +113,8 @@ def main() -> None:
                 wall, cpu = native_rate(args.env, n, steps, args.repeats, layout_pool=pool, backend=backend)
                 cells.append(f"{wall:8.0f} (x{wall / single:5.1f}) / {cpu:7.0f}")
         print(f"{n:6d} " + " ".join(f"{c:>26s}" for c in cells))
-    print(f"references: single pymunk env {single:.0f}, CartPole-v1 {env_rate("CartPole-v1", 20 * args.ref_steps, args.repeats):.0f},"
+    cartpole = env_rate("CartPole-v1", 20 * args.ref_steps, args.repeats)
+    print(f"references: single pymunk env {single:.0f}, CartPole-v1 {cartpole:.0f},"
           f" SyncVectorEnv of 8 pymunk envs {sync_rate(args.env, 8, args.ref_steps, args.repeats):.0f} steps/s")
     if args.ppo_timesteps:
         print(f"PPO, {args.ppo_timesteps} steps per run, one torch thread, medians of {args.ppo_repeats}:")
