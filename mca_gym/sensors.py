@@ -49,7 +49,7 @@ class Lidar:
         ranges = self._far.copy()
         with np.errstate(invalid="ignore", divide="ignore"):
             if len(score):
-                near = np.flatnonzero(score < self.max_range)
+                near = (score < self.max_range).nonzero()[0]
                 if len(near):
                     _rays_to_ellipses(angles, rel, near, world.ellipse_table, ranges)
             boxes = world.wall_reach(self.max_range) if len(world.walls) else ()
@@ -145,4 +145,4 @@ def nearest_obstacles(world: World, x: float, y: float, k: int) -> np.ndarray:
 
 def rank_obstacles(score: np.ndarray, k: int) -> np.ndarray:
     """The k indices of lowest ``score``, lowest first (ties in index order)."""
-    return np.argsort(score, kind="stable")[:k]
+    return score.argsort(kind="stable")[:k]

@@ -60,6 +60,7 @@ class WaypointTask:
         self.targets = np.column_stack([wp[:, 0], wp[:, 1], waypoint_headings(start_xy, wp[:, :2]), wp[:, 2]])
         """(N, 4) array of (x_T, y_T, theta_T, v_T)."""
         self._rows = [tuple(float(v) for v in row) for row in self.targets]
+        self._last = len(self._rows) - 1
         self.e_dis = e_dis
         self.e_angle = e_angle
         self.index = 0
@@ -73,11 +74,12 @@ class WaypointTask:
     @property
     def is_final(self) -> bool:
         """Whether the current waypoint is the last one."""
-        return self.index == self.n_waypoints - 1
+        return self.index == self._last
 
     def target(self, offset: int = 0) -> tuple[float, float, float, float]:
         """(x_T, y_T, theta_T, v_T) of waypoint index + offset, clamped to the last one."""
-        return self._rows[min(self.index + offset, self.n_waypoints - 1)]
+        i = self.index + offset
+        return self._rows[i if i < self._last else self._last]
 
     def errors(self, x: float, y: float, theta: float) -> tuple[float, float, float]:
         """(d, e_theta, x^Tj) of the vehicle with respect to the current waypoint."""

@@ -171,7 +171,8 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         p = self.vehicle_params
         world, task, state = self.world, self.task, self.world.vehicles[0]
         v_before, gamma_before = state.v, state.gamma
-        d_before, _, _ = task.errors(state.x, state.y, state.theta)
+        tx, ty = task.target()[:2]
+        d_before = math.hypot(tx - state.x, ty - state.y)  # d of task.errors, without its heading terms
         world.step([action_to_command(float(a[0]), float(a[1]), p)])
         self._elapsed_steps += 1
         d_after = math.hypot(task.target()[0] - state.x, task.target()[1] - state.y)
