@@ -39,10 +39,10 @@ and played with deterministic policy actions.
 Each cell is the entry's statistic over its runs × episodes — the **mean** for the 0/1
 metrics (success rate, collision rate), the **IQM** (interquartile mean, rliable's 25%
 trimmed mean) for the others — followed by its ratio to the analytic reference (`mca`),
-`(×ratio)`. Safety and efficiency cells (collisions, clearance, time in margin, time to
-complete) are over all episodes, the ratio on the same seeds. **Smoothness and tracking
-cells** (steering rate, steps at the steering-rate limit, jerk, action smoothness, switch
-distance, target-line distance, formation error) are over the entry's **completed** episodes
+`(×ratio)`. Safety cells (collisions, clearance, time in margin) are over all episodes, the
+ratio on the same seeds. **Smoothness, tracking and time-to-complete cells** (steering rate,
+steps at the steering-rate limit, jerk, action smoothness, switch distance, target-line
+distance, formation error, time to complete) are over the entry's **completed** episodes
 only, and their ratio is **paired**: the entry's completed episodes on the layouts the
 reference also completed, against the reference's on those layouts. A policy that times out
 standing still is therefore not counted as smooth. The 95% stratified-bootstrap CIs are in each entry's JSON

@@ -10,10 +10,10 @@ Composite score (the rows' order), for an entry E compared with the reference en
   RMS and lateral-jerk RMS (smoothness), switch distance (tracking), minimal clearance
   (safety) and time to complete (efficiency). Formation: steering-rate RMS, lateral-jerk RMS,
   formation-error RMS and minimal clearance.
-* x_k(E) and x_k(R): IQM of metric k. For the safety and efficiency metrics (minimal
-  clearance, time to complete) over the runs x episodes of E, and over R's episodes on E's
-  seeds. For the smoothness and tracking metrics (:data:`COMPLETED_ONLY`) over the *paired
-  completed* episodes only: E's successful episodes on the layouts R also completed, against
+* x_k(E) and x_k(R): IQM of metric k. For the safety metrics (minimal clearance) over the
+  runs x episodes of E, and over R's episodes on E's seeds. For the smoothness and tracking
+  metrics and the time to complete (:data:`COMPLETED_ONLY`) over the *paired completed*
+  episodes only: E's successful episodes on the layouts R also completed, against
   R's episodes on those layouts. A policy that stands still or times out is then neither
   smooth nor precise by default; it is compared where it drove the whole course, and
   a policy with no such episode gets q_k = 0.
@@ -43,8 +43,9 @@ from mca_gym.metrics import METRICS
 #: Cap of each reference-normalized term of the composite score.
 RATIO_CAP = 2.0
 
-#: Smoothness and tracking metrics: shown over completed episodes, compared on paired completed
-#: layouts (module docstring). Failed episodes (a timeout spent standing) would flatter them.
+#: Smoothness and tracking metrics, and the time to complete: shown over completed episodes,
+#: compared on paired completed layouts (module docstring). Failed episodes (a timeout spent
+#: standing) would flatter the first; the layouts a policy fails are often the long ones.
 COMPLETED_ONLY: frozenset[str] = frozenset(
     {
         "steering_rate_rms_rad_s",
@@ -57,6 +58,7 @@ COMPLETED_ONLY: frozenset[str] = frozenset(
         "target_line_distance_rms_m",
         "formation_error_rms_m",
         "formation_error_worst50_m",
+        "time_to_complete_s",
     }
 )
 
