@@ -59,14 +59,18 @@ def test_constraints_pin_every_package_of_every_extra():
     assert "torch" not in pins and "mca-gym" not in pins
 
 
-def test_the_pinned_gymnasium_is_the_one_rllib_and_the_shipped_rl_entries_need():
-    """RLlib requires one exact gymnasium; with the same pin everywhere, no extra moves it."""
+def test_every_shipped_entry_was_made_at_the_pinned_versions():
+    """RLlib requires one exact gymnasium; with the same pin everywhere, no extra moves it, and
+    every shipped entry (made on the default setup) records the pinned versions."""
     import json
 
     pins = _pins()
-    rl_entries = [ROOT / "leaderboards" / "MCAWaypoint-v0" / "ppo.json", ROOT / "leaderboards" / "formation_v0" / "ppo.json"]
-    for path in rl_entries:
-        assert json.loads(path.read_text(encoding="utf-8"))["versions"]["gymnasium"] == pins["gymnasium"], path.name
+    entries = sorted((ROOT / "leaderboards").glob("*/*.json"))
+    assert len(entries) >= 6
+    for path in entries:
+        versions = json.loads(path.read_text(encoding="utf-8"))["versions"]
+        for package in ("gymnasium", "numpy", "pymunk", "pettingzoo", "stable_baselines3"):
+            assert versions[package] == pins[package], (path.name, package)
 
 
 def test_setup_installs_with_the_constraints_and_ci_runs_the_extras_tests():
@@ -78,5 +82,5 @@ def test_setup_installs_with_the_constraints_and_ci_runs_the_extras_tests():
     test_command = "bash scripts/setup.sh && .venv/bin/python -m pytest -q"
     assert test_command in readme and test_command in ci
     after = ci[ci.index(test_command) + 1 :]
-    assert any("MCA_EXTRAS=ray,video bash scripts/setup.sh" in line for line in after)
+    assert any("MCA_EXTRAS=ray,video,fast bash scripts/setup.sh" in line for line in after)
     assert any("pytest" in line and "tests/test_ray.py" in line and "tests/test_video.py" in line for line in after)
