@@ -70,7 +70,7 @@ def test_every_shipped_entry_was_made_at_the_pinned_versions():
     for path in entries:
         versions = json.loads(path.read_text(encoding="utf-8"))["versions"]
         for package in ("gymnasium", "numpy", "pymunk", "pettingzoo", "stable_baselines3"):
-            assert versions[package] == pins[package], (path.name, package)
+            assert versions[package] == pins[_name(package)], (path.name, package)
 
 
 def test_setup_installs_with_the_constraints_and_ci_runs_the_extras_tests():
