@@ -113,3 +113,49 @@ def from_mapping(cls: type[T], value: T | Mapping[str, Any] | None, what: str) -
         if isinstance(default, numbers.Real) and not isinstance(default, bool):
             check_number(given, f"{what}.{name}")  # a str or None would raise TypeError inside cls
     return cls(**value)
+
+
+@dataclasses.dataclass(frozen=True)
+class WaypointEnvSettings:
+    """The checked constructor settings shared by every MCAWaypoint front end (the pymunk env and
+    the native vector env), so that both accept and refuse the same arguments alike."""
+
+    difficulty: str
+    seed_set: str
+    vehicle_params: Any
+    """:class:`~mca_gym.vehicle.VehicleParams`."""
+    sensor_config: SensorConfig
+    reward_weights: RewardWeights
+    safety_margin: float
+    """m."""
+    n_substeps: int
+
+
+def waypoint_env_settings(
+    difficulty: str,
+    seed_set: str,
+    vehicle: Any,
+    sensors: Any,
+    reward_weights: Any,
+    safety_margin: Any,
+    n_substeps: Any,
+) -> WaypointEnvSettings:
+    """Check the MCAWaypoint constructor arguments; ValueError naming the field otherwise."""
+    from mca_gym.generator import DIFFICULTIES, SUITES  # here: the generator imports the vehicle, not config
+    from mca_gym.validation import check_env_numbers
+    from mca_gym.vehicle import VehicleParams
+
+    if difficulty not in DIFFICULTIES:
+        raise ValueError(f"unknown difficulty {difficulty!r}; known: {list(DIFFICULTIES)}")
+    if seed_set not in SUITES:
+        raise ValueError(f"unknown seed_set {seed_set!r}; known: {sorted(SUITES)}")
+    margin, substeps = check_env_numbers(safety_margin, n_substeps)
+    return WaypointEnvSettings(
+        difficulty=difficulty,
+        seed_set=seed_set,
+        vehicle_params=from_mapping(VehicleParams, vehicle, "vehicle"),
+        sensor_config=from_mapping(SensorConfig, sensors, "sensors"),
+        reward_weights=from_mapping(RewardWeights, reward_weights, "reward_weights"),
+        safety_margin=float(margin),
+        n_substeps=int(substeps),
+    )

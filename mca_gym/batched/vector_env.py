@@ -55,13 +55,12 @@ from mca_gym.batched.layout import LayoutArrays, LayoutCache, layout_arrays
 from mca_gym.batched.observe import observe
 from mca_gym.batched.reward import TERMS, reward_terms, weighted_sum
 from mca_gym.batched.state import BatchState, ObstacleGeometry
-from mca_gym.config import RewardWeights, SensorConfig, from_mapping
+from mca_gym.config import RewardWeights, SensorConfig, waypoint_env_settings
 from mca_gym.envs.waypoint import CONTROL_PERIOD
-from mca_gym.generator import DIFFICULTIES, SUITES
+from mca_gym.generator import SUITES
 from mca_gym.observation import ObservationLayout
 from mca_gym.scenario import ScenarioSpec, load_scenario
 from mca_gym.sensors import Lidar
-from mca_gym.validation import check_env_numbers
 from mca_gym.vehicle import VehicleParams, action_to_command
 from mca_gym.world import CLEARANCE_CAP
 
@@ -97,15 +96,13 @@ class MCAWaypointVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if difficulty not in DIFFICULTIES:
-            raise ValueError(f"unknown difficulty {difficulty!r}; known: {list(DIFFICULTIES)}")
-        if seed_set not in SUITES:
-            raise ValueError(f"unknown seed_set {seed_set!r}; known: {sorted(SUITES)}")
+        settings = waypoint_env_settings(
+            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps
+        )
         if observation_format != "flat":
             raise ValueError(f"observation_format must be 'flat' for the native vector env, got {observation_format!r}")
         if render_mode is not None:
             raise ValueError(f"the native vector env does not render: render_mode must be None, got {render_mode!r}")
-        safety_margin, n_substeps = check_env_numbers(safety_margin, n_substeps)
         if layout_pool is not None and (isinstance(layout_pool, bool) or int(layout_pool) != layout_pool or layout_pool < 1):
             raise ValueError(f"layout_pool must be a positive integer or None, got {layout_pool!r}")
         if backend not in BACKENDS:
@@ -115,14 +112,14 @@ class MCAWaypointVectorEnv(VectorEnv):
         except ValueError as exc:
             raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from exc
         self.num_envs = int(num_envs)
-        self.difficulty = difficulty
-        self.seed_set = seed_set
+        self.difficulty = settings.difficulty
+        self.seed_set = settings.seed_set
         self.observation_format = observation_format
-        self.vehicle_params = from_mapping(VehicleParams, vehicle, "vehicle")
-        self.sensor_config = from_mapping(SensorConfig, sensors, "sensors")
-        self.reward_weights = from_mapping(RewardWeights, reward_weights, "reward_weights")
-        self.safety_margin = float(safety_margin)
-        self.n_substeps = int(n_substeps)
+        self.vehicle_params = settings.vehicle_params
+        self.sensor_config = settings.sensor_config
+        self.reward_weights = settings.reward_weights
+        self.safety_margin = settings.safety_margin
+        self.n_substeps = settings.n_substeps
         self.control_period = CONTROL_PERIOD
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode)

@@ -54,14 +54,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mca_gym.config import RewardWeights, SensorConfig, from_mapping, waypoint_reward_terms
-from mca_gym.generator import DIFFICULTIES, SUITES, generate_scenario
+from mca_gym.config import RewardWeights, SensorConfig, from_mapping, waypoint_env_settings, waypoint_reward_terms
+from mca_gym.generator import SUITES, generate_scenario
 from mca_gym.observation import ObservationLayout, fill_waypoint_observation
 from mca_gym.rendering import RenderConfig, RenderingMixin
 from mca_gym.scenario import Scenario, ScenarioSpec, load_scenario
 from mca_gym.sensors import Lidar
 from mca_gym.task import WaypointTask
-from mca_gym.validation import check_env_numbers, check_reset_options
+from mca_gym.validation import check_reset_options
 from mca_gym.vehicle import VehicleParams, action_to_command, validate_action
 from mca_gym.world import World
 
@@ -90,23 +90,21 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         render_mode: str | None = None,
         render_config: RenderConfig | Mapping[str, Any] | None = None,
     ) -> None:
-        if difficulty not in DIFFICULTIES:
-            raise ValueError(f"unknown difficulty {difficulty!r}; known: {list(DIFFICULTIES)}")
-        if seed_set not in SUITES:
-            raise ValueError(f"unknown seed_set {seed_set!r}; known: {sorted(SUITES)}")
+        settings = waypoint_env_settings(
+            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps
+        )
         if observation_format not in ("dict", "flat"):
             raise ValueError(f"observation_format must be 'dict' or 'flat', got {observation_format!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        safety_margin, n_substeps = check_env_numbers(safety_margin, n_substeps)
-        self.difficulty = difficulty
-        self.seed_set = seed_set
+        self.difficulty = settings.difficulty
+        self.seed_set = settings.seed_set
         self.observation_format = observation_format
-        self.vehicle_params = from_mapping(VehicleParams, vehicle, "vehicle")
-        self.sensor_config = from_mapping(SensorConfig, sensors, "sensors")
-        self.reward_weights = from_mapping(RewardWeights, reward_weights, "reward_weights")
-        self.safety_margin = float(safety_margin)
-        self.n_substeps = int(n_substeps)
+        self.vehicle_params = settings.vehicle_params
+        self.sensor_config = settings.sensor_config
+        self.reward_weights = settings.reward_weights
+        self.safety_margin = settings.safety_margin
+        self.n_substeps = settings.n_substeps
         self.control_period = CONTROL_PERIOD
         self.render_mode = render_mode
         self.render_config = from_mapping(RenderConfig, render_config, "render_config")
