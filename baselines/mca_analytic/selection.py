@@ -9,7 +9,9 @@ At every control step, with the vehicle at the origin heading along +x:
    turning in the direction of the y_RO rule, gives the set-point of sec. II-C.3.b, tracked by
    the common control law (structure 2 of Fig. 6).
 2. Otherwise the control law (eq. 10-13) reaches the waypoint (x_T, y_T, theta_T, v_T)
-   ('target'). Where the waypoint is outside condition (9), or eq. 10 would stop the car
+   ('target'), with the smooth ``waypoint_gains`` and the bounded distance term (the heading-loop
+   analysis of :mod:`~baselines.mca_analytic.control_law`), and with the tracking ``gains``
+   within ``final_approach_radius`` of a final target. Where the waypoint is outside condition (9), or eq. 10 would stop the car
    (v <= 0) away from a final target, :func:`recovery_control` takes over ('recover'); it does
    the same for a limit-cycle set-point outside (9) (then reported as 'avoid').
 3. Cut guard (not in the paper): within ``guard_margin`` of an ellipse of influence (or inside
@@ -92,8 +94,9 @@ WAYPOINT_GAINS = Gains(K_d=0.15, K_l=0.3, K_o=2.0, K_x=3.0, K_theta=0.3, K_RT=0.
 class MCAConfig:
     """Parameters of the analytic MCA controller."""
 
-    gains: Gains = field(default_factory=Gains)
-    """K of eq. 8-13 for tracking the limit-cycle set-point (avoidance)."""
+    gains: Gains = field(default_factory=lambda: TRACKING_GAINS)
+    """K of eq. 8-13 for tracking the limit-cycle set-point (avoidance) and for the final
+    approach (``final_approach_radius``)."""
     waypoint_gains: Gains = field(default_factory=lambda: WAYPOINT_GAINS)
     """K of eq. 8-13 for reaching the waypoint (the 'target' controller). Chosen from the
     heading-loop analysis of :mod:`~baselines.mca_analytic.control_law` (loop gain <= 4/9 at
