@@ -130,9 +130,9 @@ _STATE_VALID, _STATE_C = 0, 1
 def follower_mca_config(control_period: float = 0.1) -> MCAConfig:
     """The MCA of a follower: moving virtual targets are tracked with :data:`TRACKING_GAINS`
     and the distance term as printed (the waypoint gains are for static targets far ahead), and
-    a 0.5 m safety margin (the narrow passages were laid out and tuned for it)."""
+    a 0.5 m safety margin and mu = 0.2 (the narrow passages were laid out and tuned for them)."""
     return MCAConfig(
-        control_period=control_period, waypoint_gains=TRACKING_GAINS, distance_scale=math.inf, margin=0.5
+        control_period=control_period, waypoint_gains=TRACKING_GAINS, distance_scale=math.inf, margin=0.5, mu=0.2
     )
 
 

@@ -111,8 +111,14 @@ class MCAConfig:
     with the waypoint gains (validation suites: 0.5 m left one collision with a moving obstacle
     on MCAWaypointDynamic-v0; 0.6 m none, and a least clearance of 0.47 m on MCAWaypoint-v0);
     the formation followers keep 0.5 m (:func:`~baselines.mca_analytic.formation_policy.follower_mca_config`)."""
-    mu: float = 0.2
-    """mu of eq. 1-2 (1/m^2 times the field's speed unit): how sharply the field converges."""
+    mu: float = 0.12
+    """mu of eq. 1-2 (1/m^2 times the field's speed unit): how sharply the field converges. Tuned
+    on the 200 validation layouts of each MCAWaypoint suite with the waypoint gains: 0.2 gave
+    an RMS steering rate of 0.251 rad/s and a least clearance of 0.02 m on MCAWaypointDynamic-v0
+    (the set-point swings as the field pulls hard onto the cycle), 0.3 two collisions, and 0.10,
+    0.12 and 0.15 gave 0.236-0.243 rad/s, no collision and a least clearance >= 0.46 m; 0.12
+    also lowered the rate on the cluttered and corridor suites (0.241 -> 0.231, 0.242 -> 0.225).
+    The formation followers keep 0.2."""
     R_S: float = 1.0
     """Radius in m of the circle around the vehicle where the ELC set-point is taken
     (sec. II-C.3.b); 0 for heading-only control."""
