@@ -1,10 +1,13 @@
 """Policy specs: the strings that name a policy on the command line and in entries.
 
-Three forms:
+Four forms:
 
 ``mca``
     The analytic reference of the env (the paper's multi-controller architecture), an alias
     for the import path the env's runner names, e.g. ``baselines.mca_analytic:MCAPolicy``.
+``classical:NAME``
+    A classical controller of :mod:`baselines.classical` (``dwa``, ``apf``, ``pure_pursuit``),
+    an alias for its factory, e.g. ``baselines.classical:dwa``; see :data:`CLASSICAL`.
 ``sb3:ALGO:PATH.zip``
     A stable-baselines3 (or sb3-contrib) checkpoint, loaded with ``ALGO.load(PATH,
     device="cpu")``. On the command line PATH is relative to the current folder; in an entry
@@ -45,6 +48,9 @@ _IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _IMPORT_RE = re.compile(rf"^{_IDENT}(\.{_IDENT})*:{_IDENT}(\.{_IDENT})*$")
 _SB3_MODULES = ("stable_baselines3", "sb3_contrib")
 
+#: The ``classical:NAME`` specs and the factories they stand for.
+CLASSICAL = {name: f"baselines.classical:{name}" for name in ("dwa", "apf", "pure_pursuit")}
+
 
 @dataclass(frozen=True)
 class PolicySpec:
@@ -83,6 +89,11 @@ def parse_spec(text: str, reference: str, root: str | os.PathLike[str] | None = 
     text = text.strip()
     if text == "mca":
         return PolicySpec("mca", "mca", reference)
+    if text.startswith("classical:"):
+        name = text.partition(":")[2]
+        if name not in CLASSICAL:
+            raise LeaderboardError(f"unknown classical controller {name!r}; known: {', '.join(CLASSICAL)}")
+        return PolicySpec(text, "factory", CLASSICAL[name])
     if text.startswith("sb3:"):
         parts = text.split(":", 2)
         if len(parts) != 3 or not parts[1] or not parts[2]:
@@ -98,7 +109,7 @@ def parse_spec(text: str, reference: str, root: str | os.PathLike[str] | None = 
     if _IMPORT_RE.match(text):
         return PolicySpec(text, "factory", text)
     raise LeaderboardError(
-        f"unknown policy spec {text!r}: expected 'mca', 'sb3:ALGO:PATH.zip' or 'module:factory'"
+        f"unknown policy spec {text!r}: expected 'mca', 'classical:NAME', 'sb3:ALGO:PATH.zip' or 'module:factory'"
     )
 
 
