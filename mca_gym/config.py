@@ -130,6 +130,11 @@ class WaypointEnvSettings:
     """m."""
     n_substeps: int
 
+    def apply(self, env: Any) -> None:
+        """Set each setting as an attribute of the env of the same name."""
+        for f in dataclasses.fields(self):
+            setattr(env, f.name, getattr(self, f.name))
+
 
 def waypoint_env_settings(
     difficulty: str,

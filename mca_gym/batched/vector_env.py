@@ -112,14 +112,8 @@ class MCAWaypointVectorEnv(VectorEnv):
         except ValueError as exc:
             raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from exc
         self.num_envs = int(num_envs)
-        self.difficulty = settings.difficulty
-        self.seed_set = settings.seed_set
+        settings.apply(self)
         self.observation_format = observation_format
-        self.vehicle_params = settings.vehicle_params
-        self.sensor_config = settings.sensor_config
-        self.reward_weights = settings.reward_weights
-        self.safety_margin = settings.safety_margin
-        self.n_substeps = settings.n_substeps
         self.control_period = CONTROL_PERIOD
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode)

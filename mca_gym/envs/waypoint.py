@@ -97,14 +97,8 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
             raise ValueError(f"observation_format must be 'dict' or 'flat', got {observation_format!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.difficulty = settings.difficulty
-        self.seed_set = settings.seed_set
+        settings.apply(self)
         self.observation_format = observation_format
-        self.vehicle_params = settings.vehicle_params
-        self.sensor_config = settings.sensor_config
-        self.reward_weights = settings.reward_weights
-        self.safety_margin = settings.safety_margin
-        self.n_substeps = settings.n_substeps
         self.control_period = CONTROL_PERIOD
         self.render_mode = render_mode
         self.render_config = from_mapping(RenderConfig, render_config, "render_config")
