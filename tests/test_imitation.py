@@ -20,7 +20,8 @@ from baselines.mca_analytic import MCAPolicy  # noqa: E402
 from baselines.rl import config as cfg  # noqa: E402
 from baselines.rl import envs as rl_envs  # noqa: E402
 from baselines.rl import imitation as im  # noqa: E402
-from tests.test_rl_train import _one_thread  # noqa: E402,F401  (autouse: one torch thread)
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 ENV = "MCAWaypoint-v0"
 TINY = ["policy_kwargs.net_arch=[16]"]

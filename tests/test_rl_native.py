@@ -20,14 +20,7 @@ SHORT = {"start": [0.0, 0.0, 0.0], "waypoints": [[12.0, 0.0], [24.0, 0.0]], "tim
 TINY_PPO = ["n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]"]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def adapter(n=2, **kwargs):

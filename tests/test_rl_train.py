@@ -31,14 +31,7 @@ TINY = {
 N_ENVS = {"ppo": 2, "sac": 1, "td3": 1}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def run(tmp_path, algo: str, timesteps: int, *extra: str, env: str = ENV, n_envs: int | None = None, tiny: list[str] | None = None):
