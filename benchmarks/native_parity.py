@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 import mca_gym  # noqa: F401
-from mca_gym.generator import suite_seeds
+from mca_gym.scenarios.generator import suite_seeds
 
 MAX_EPISODE_STEPS = 20_000
 """Bound of an episode's loop, in steps (the generated layouts truncate after a few thousand)."""

@@ -8,7 +8,7 @@ Writes ``waypoint.gif``, ``dynamic.gif``, ``corridor.gif`` (:class:`MCAPolicy` o
 :class:`MCAFormationPolicy` followers, with the camera following the leader), and
 ``mcawaypoint_render.png``, one full-size ``rgb_array`` frame of the waypoint episode. Each plays the
 first layout of the ``validation`` suite at a few hundred frames (``EVERY``). The pictures come from the environments' own ``rgb_array`` renderer and
-:func:`mca_gym.rendering.save_gif`. Rerun it whenever the policies' gains change.
+:func:`mca_gym.envs.rendering.save_gif`. Rerun it whenever the policies' gains change.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ import mca_gym  # noqa: F401  (registers the environments)
 from baselines.mca_analytic import MCAPolicy
 from baselines.mca_analytic.formation_policy import MCAFormationPolicy
 from mca_gym.envs import formation_v0
-from mca_gym.generator import suite_seeds
-from mca_gym.rendering import RenderConfig, layout_extent, save_gif
+from mca_gym.scenarios.generator import suite_seeds
+from mca_gym.envs.rendering import RenderConfig, layout_extent, save_gif
 
 EVERY = {"waypoint": 2, "dynamic": 2, "corridor": 2, "formation": 4}
 """Control periods (0.1 s each) between two frames: the formation episodes are twice as long."""

@@ -79,7 +79,7 @@ def waypoint_reward_terms(
     """The unweighted MCAWaypoint reward terms of one step (see :class:`RewardWeights`).
 
     ``dv`` and ``dgamma`` are the changes of the actual speed (m/s) and steering angle (rad)
-    over the step; ``params`` is the vehicle's :class:`~mca_gym.vehicle.VehicleParams`.
+    over the step; ``params`` is the vehicle's :class:`~mca_gym.simulator.vehicle.VehicleParams`.
     """
     v_frac = dv / (params.accel_max * control_period)
     g_frac = dgamma / (params.steer_rate_max * control_period)
@@ -123,7 +123,7 @@ class WaypointEnvSettings:
     difficulty: str
     seed_set: str
     vehicle_params: Any
-    """:class:`~mca_gym.vehicle.VehicleParams`."""
+    """:class:`~mca_gym.simulator.vehicle.VehicleParams`."""
     sensor_config: SensorConfig
     reward_weights: RewardWeights
     safety_margin: float
@@ -146,9 +146,9 @@ def waypoint_env_settings(
     n_substeps: Any,
 ) -> WaypointEnvSettings:
     """Check the MCAWaypoint constructor arguments; ValueError naming the field otherwise."""
-    from mca_gym.generator import DIFFICULTIES, SUITES  # here: the generator imports the vehicle, not config
+    from mca_gym.scenarios.generator import DIFFICULTIES, SUITES  # here: the generator imports the vehicle, not config
     from mca_gym.validation import check_env_numbers
-    from mca_gym.vehicle import VehicleParams
+    from mca_gym.simulator.vehicle import VehicleParams
 
     if difficulty not in DIFFICULTIES:
         raise ValueError(f"unknown difficulty {difficulty!r}; known: {list(DIFFICULTIES)}")

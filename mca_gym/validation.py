@@ -77,7 +77,7 @@ def require_non_negative(owner: str, obj: object, names: Iterable[str]) -> None:
 
 SAFETY_MARGIN_BOUND = 100.0
 """Largest ``safety_margin`` of an environment, in m (clearances are reported up to 100 m,
-:data:`mca_gym.world.CLEARANCE_CAP`)."""
+:data:`mca_gym.simulator.world.CLEARANCE_CAP`)."""
 MAX_SUBSTEPS = 100
 """Most physics substeps per control period (``n_substeps``)."""
 

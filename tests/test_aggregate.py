@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from mca_gym import aggregate as A
+from mca_gym.evaluation import aggregate as A
 
 
 def test_iqm_hand_cases():

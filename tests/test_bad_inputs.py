@@ -18,10 +18,10 @@ import pytest
 
 import mca_gym  # noqa: F401
 from mca_gym.envs import formation_v0
-from mca_gym.formation_scenario import MAX_PATH_LENGTH, parse_formation_scenario
-from mca_gym.geometry import point_ellipse_distance
-from mca_gym.observation import AXIS_BOUND, POSITION_BOUND, SPEED_BOUND
-from mca_gym.scenario import (
+from mca_gym.scenarios.formation import MAX_PATH_LENGTH, parse_formation_scenario
+from mca_gym.simulator.geometry import point_ellipse_distance
+from mca_gym.tasks.observation import AXIS_BOUND, POSITION_BOUND, SPEED_BOUND
+from mca_gym.scenarios.schema import (
     AXIS_RANGE,
     LEG_BOUND,
     OBSTACLE_SPEED_BOUND,
@@ -29,8 +29,8 @@ from mca_gym.scenario import (
     parse_scenario,
     simulated_excess,
 )
-from mca_gym.vehicle import VehicleParams
-from mca_gym.world import ellipse_polygon
+from mca_gym.simulator.vehicle import VehicleParams
+from mca_gym.simulator.world import ellipse_polygon
 
 R_R = VehicleParams().radius
 HUGE = 10**400  # an int no float can hold
@@ -421,8 +421,8 @@ def test_bad_reset_options_do_not_reseed_the_waypoint_env():
 
 def test_generated_suites_pass_the_schema():
     """Every validation and test layout (and the first train ones) passes the ranges and the exact overlap tests."""
-    from mca_gym.formation_scenario import FORMATION_DIFFICULTIES, generate_formation_scenario
-    from mca_gym.generator import DIFFICULTIES, generate_scenario, suite_seeds
+    from mca_gym.scenarios.formation import FORMATION_DIFFICULTIES, generate_formation_scenario
+    from mca_gym.scenarios.generator import DIFFICULTIES, generate_scenario, suite_seeds
 
     p = VehicleParams()
     seeds = suite_seeds("validation") + suite_seeds("test")

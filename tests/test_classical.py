@@ -18,11 +18,11 @@ from baselines.classical.dwa import DWAConfig, admissible, arc, dynamic_window, 
 from baselines.classical.pure_pursuit import lookahead_point, pursuit_curvature, pursuit_steering
 from baselines.classical.speed import reference_speed
 from baselines.classical.view import EgoView
-from mca_gym.geometry import point_ellipse_distance
+from mca_gym.simulator.geometry import point_ellipse_distance
 from mca_gym.leaderboard import cli
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.specs import parse_spec, policy_source
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 P = VehicleParams()
 POLICIES = (DWAPolicy, APFPolicy, PurePursuitPolicy)

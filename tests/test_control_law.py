@@ -21,7 +21,7 @@ from baselines.mca_analytic.control_law import (
     tracking_errors,
 )
 from baselines.mca_analytic.selection import WAYPOINT_GAINS
-from mca_gym.vehicle import VehicleParams, integrate_arc, rate_limit
+from mca_gym.simulator.vehicle import VehicleParams, integrate_arc, rate_limit
 
 PARAMS = VehicleParams()
 L_B = PARAMS.wheelbase

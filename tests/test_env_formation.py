@@ -17,17 +17,17 @@ from pettingzoo.test import (
 )
 
 from mca_gym.envs import formation_v0
-from mca_gym.formation_scenario import (
+from mca_gym.scenarios.formation import (
     FORMATION_DIFFICULTIES,
     generate_formation_scenario,
     load_formation_scenario,
     parse_formation_scenario,
 )
-from mca_gym.formation import formation_nodes
-from mca_gym.formation_task import ReferencePath, default_k_r
-from mca_gym.generator import SUITES
-from mca_gym.sensors import nearest_obstacles
-from mca_gym.vehicle import VehicleParams
+from mca_gym.tasks.virtual_targets import formation_nodes
+from mca_gym.tasks.formation import ReferencePath, default_k_r
+from mca_gym.scenarios.generator import SUITES
+from mca_gym.simulator.sensors import nearest_obstacles
+from mca_gym.simulator.vehicle import VehicleParams
 
 R_R = VehicleParams().radius
 SCENARIO = {

@@ -217,7 +217,7 @@ def test_bad_reset_options():
 
 
 def test_train_env_never_draws_test_layouts():
-    from mca_gym.generator import SUITES
+    from mca_gym.scenarios.generator import SUITES
 
     env = gym.make("MCAWaypoint-v0").unwrapped
     drawn = set()

@@ -1,4 +1,4 @@
-"""Tests of mca_gym.formation: virtual targets (eq. 15-19) and reconfiguration (eq. 20-21)."""
+"""Tests of mca_gym.tasks.virtual_targets: virtual targets (eq. 15-19) and reconfiguration (eq. 20-21)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mca_gym.formation import (
+from mca_gym.tasks.virtual_targets import (
     FORMATIONS,
     FormationSchedule,
     formation_nodes,
@@ -18,7 +18,7 @@ from mca_gym.formation import (
     virtual_target,
     virtual_target_from_curvature,
 )
-from mca_gym.geometry import wrap_angle
+from mca_gym.simulator.geometry import wrap_angle
 
 # ---------------------------------------------------------------------------------------------
 # eq. 15-19, values worked out by hand

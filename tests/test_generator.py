@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from mca_gym.generator import (
+from mca_gym.scenarios.generator import (
     DIFFICULTIES,
     PASS_GAP,
     SUITES,
@@ -15,8 +15,8 @@ from mca_gym.generator import (
     layouts_hash,
     suite_seeds,
 )
-from mca_gym.scenario import check_start_clear, parse_scenario
-from mca_gym.vehicle import VehicleParams
+from mca_gym.scenarios.schema import check_start_clear, parse_scenario
+from mca_gym.simulator.vehicle import VehicleParams
 
 # The published test suite never changes: these hashes pin its generated layouts.
 PINNED_TEST_LAYOUTS = {

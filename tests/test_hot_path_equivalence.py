@@ -14,13 +14,13 @@ import math
 import numpy as np
 import pytest
 
-from mca_gym.formation_scenario import generate_formation_scenario
-from mca_gym.generator import DIFFICULTIES, _generate_cached, generate_scenario
-from mca_gym.observation import ObservationLayout, fill_obstacles
-from mca_gym.scenario import Obstacle
-from mca_gym.sensors import Lidar, nearest_obstacles
-from mca_gym.vehicle import VehicleParams, integrate_arc, rate_limit, validate_action
-from mca_gym.world import World, ellipse_polygon
+from mca_gym.scenarios.formation import generate_formation_scenario
+from mca_gym.scenarios.generator import DIFFICULTIES, _generate_cached, generate_scenario
+from mca_gym.tasks.observation import ObservationLayout, fill_obstacles
+from mca_gym.scenarios.schema import Obstacle
+from mca_gym.simulator.sensors import Lidar, nearest_obstacles
+from mca_gym.simulator.vehicle import VehicleParams, integrate_arc, rate_limit, validate_action
+from mca_gym.simulator.world import World, ellipse_polygon
 
 P = VehicleParams()
 

@@ -173,7 +173,7 @@ def test_evaluate_writes_a_complete_entry(seeker_entry):
     assert data["schema_version"] == 1 and set(entry_mod.REQUIRED_KEYS) <= set(data)
     assert data["env_id"] == ENV and data["name"] == "GoalSeeker" and data["policy"] == f"{HERE}:GoalSeeker"
     assert data["suite"]["seeds"] == [2_000_000, 2_000_001] and data["suite"]["complete"] is False
-    from mca_gym.generator import seeds_hash
+    from mca_gym.scenarios.generator import seeds_hash
 
     assert data["suite"]["seeds_hash"] == seeds_hash([2_000_000, 2_000_001])
     assert [(e["run"], e["seed"]) for e in data["episodes"]] == [(0, 2_000_000), (0, 2_000_001)]

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mca_gym.generator import SUITES, seeds_hash
+from mca_gym.scenarios.generator import SUITES, seeds_hash
 from mca_gym.leaderboard import cli, paths
 from mca_gym.leaderboard.entry import compute_aggregates
 from mca_gym.leaderboard.evaluation import evaluate

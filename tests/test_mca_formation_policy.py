@@ -16,7 +16,7 @@ from baselines.mca_analytic.formation_policy import (
     advance_on_arc,
 )
 from mca_gym.envs import formation_v0
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 R_R = VehicleParams().radius
 WALLS = [[[-40.0, -30.0], [170.0, -30.0]], [[170.0, -30.0], [170.0, 90.0]],

@@ -185,7 +185,7 @@ def test_reference_does_not_weave_on_validation_layouts():
     MCAWaypoint-v0 the MCA succeeds, and at most 10% of its steps are at the steering-rate limit
     (27% with the paper's gains and the distance term as printed)."""
     from baselines.mca_analytic.quality import run_suite
-    from mca_gym.generator import suite_seeds
+    from mca_gym.scenarios.generator import suite_seeds
 
     result = run_suite("MCAWaypoint-v0", suite_seeds("validation")[:4])
     assert result["success_rate"] == 1.0 and result["collisions"] == 0

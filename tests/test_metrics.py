@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from mca_gym import metrics as M
-from mca_gym.recording import EpisodeTrace
+from mca_gym.evaluation import metrics as M
+from mca_gym.evaluation.recording import EpisodeTrace
 
 DT = 0.1
 LB = 1.28

@@ -18,13 +18,13 @@ from mca_gym.batched import contacts, dynamics, lidar
 from mca_gym.batched.layout import LayoutCache, layout_arrays
 from mca_gym.batched.state import BatchState, ObstacleGeometry
 from mca_gym.batched.task import update
-from mca_gym.generator import generate_scenario, suite_seeds
+from mca_gym.scenarios.generator import generate_scenario, suite_seeds
 from mca_gym.registration import WAYPOINT_VARIANTS
-from mca_gym.scenario import Obstacle, Scenario
-from mca_gym.sensors import Lidar
-from mca_gym.task import WaypointTask
-from mca_gym.vehicle import VehicleParams, integrate_arc, rate_limit
-from mca_gym.world import World
+from mca_gym.scenarios.schema import Obstacle, Scenario
+from mca_gym.simulator.sensors import Lidar
+from mca_gym.tasks.waypoint import WaypointTask
+from mca_gym.simulator.vehicle import VehicleParams, integrate_arc, rate_limit
+from mca_gym.simulator.world import World
 
 IDS = sorted(WAYPOINT_VARIANTS)
 SHORT = {

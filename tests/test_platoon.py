@@ -1,4 +1,4 @@
-"""Tests of mca_gym.platoon: the leader's path indexed by arc length (sec. III-B)."""
+"""Tests of mca_gym.tasks.platoon: the leader's path indexed by arc length (sec. III-B)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from mca_gym.geometry import wrap_angle
-from mca_gym.platoon import PLATOON_DISTANCE, PathHistory
+from mca_gym.simulator.geometry import wrap_angle
+from mca_gym.tasks.platoon import PLATOON_DISTANCE, PathHistory
 
 
 def _drive_circle(history: PathHistory, radius: float, turn: int, step: float, n_steps: int,

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from mca_gym.recording import EpisodeTrace, RecordEpisode, trace_from_steps
+from mca_gym.evaluation.recording import EpisodeTrace, RecordEpisode, trace_from_steps
 
 DT = 0.1
 

@@ -9,7 +9,7 @@ from PIL import Image
 
 import mca_gym  # noqa: F401  (registers the environments)
 from mca_gym.envs import formation_v0
-from mca_gym.rendering import Camera, RenderConfig, layout_extent, save_gif
+from mca_gym.envs.rendering import Camera, RenderConfig, layout_extent, save_gif
 
 BACKGROUND = np.array((245, 245, 240))
 VEHICLE = np.array((200, 40, 40))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mca_gym  # noqa: F401
-from mca_gym.scenario import DEFAULT_WAYPOINT_SPEED, load_scenario, parse_scenario
+from mca_gym.scenarios.schema import DEFAULT_WAYPOINT_SPEED, load_scenario, parse_scenario
 
 GOOD = {
     "start": [0.0, 0.0, 0.0],

@@ -17,8 +17,8 @@ from baselines.mca_analytic.selection import (
     enclosing_ellipse,
     mca_command,
 )
-from mca_gym.geometry import to_frame, wrap_angle
-from mca_gym.vehicle import VehicleParams, integrate_arc, rate_limit
+from mca_gym.simulator.geometry import to_frame, wrap_angle
+from mca_gym.simulator.vehicle import VehicleParams, integrate_arc, rate_limit
 
 PARAMS = VehicleParams()
 CONFIG = MCAConfig()

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mca_gym.task import WaypointTask, waypoint_headings
+from mca_gym.tasks.waypoint import WaypointTask, waypoint_headings
 
 
 def make_task():

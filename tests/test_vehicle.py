@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mca_gym.vehicle import (
+from mca_gym.simulator.vehicle import (
     VehicleParams,
     action_to_command,
     command_to_action,

@@ -2,7 +2,7 @@
 
 Skipped where moviepy is not installed: it is the optional ``video`` extra, outside ``.[dev]``.
 ``.ci/run`` installs it after the main test run and runs this file. GIFs need no extra
-(``mca_gym.rendering.save_gif``, tested in ``test_rendering.py``).
+(``mca_gym.envs.rendering.save_gif``, tested in ``test_rendering.py``).
 """
 
 from __future__ import annotations

@@ -7,10 +7,10 @@ import numpy as np
 import pymunk
 import pytest
 
-from mca_gym.scenario import Obstacle
-from mca_gym.sensors import Lidar, nearest_obstacles
-from mca_gym.vehicle import VehicleParams
-from mca_gym.world import World
+from mca_gym.scenarios.schema import Obstacle
+from mca_gym.simulator.sensors import Lidar, nearest_obstacles
+from mca_gym.simulator.vehicle import VehicleParams
+from mca_gym.simulator.world import World
 
 
 def exact_ray_ellipse(origin, angle, ob, max_range):

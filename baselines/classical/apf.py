@@ -37,7 +37,7 @@ from baselines.classical.clearance import ellipse_distances
 from baselines.classical.pure_pursuit import pursuit_steering
 from baselines.classical.speed import reference_speed
 from baselines.classical.view import EgoView
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 #: Step in m of the central differences giving grad(rho).
 GRADIENT_STEP = 1e-4

@@ -1,7 +1,7 @@
 """Distances from many points to the obstacles seen in one observation, vectorized.
 
 :func:`ellipse_distances` is the exact point-to-ellipse distance of
-:func:`mca_gym.geometry.point_ellipse_distance` (D. Eberly, "Distance from a point to an
+:func:`mca_gym.simulator.geometry.point_ellipse_distance` (D. Eberly, "Distance from a point to an
 ellipse", 2013) over arrays: the same monotone root of one variable, found by a fixed number of
 bisection steps (60 halve the bracket below 1e-17 of its width, as exact as the scalar loop).
 :func:`obstacle_clearance` adds the lidar returns, which also see the walls.

@@ -11,7 +11,7 @@ control step, in the ego frame:
    [-gamma_max, gamma_max], sampled on a regular grid.
 2. **Arcs** (:func:`arc`): each gamma held, the path is a circular arc of curvature
    tan(gamma) / l_b whatever the speed; its poses every ``arc_step`` m up to ``arc_length`` m
-   come from the exact solution of eq. 6 (:func:`mca_gym.vehicle.integrate_arc`).
+   come from the exact solution of eq. 6 (:func:`mca_gym.simulator.vehicle.integrate_arc`).
 3. **Distance to collision** (Fox's dist(v, omega), :func:`free_distance`): the arc length
    before the first pose whose clearance (distance to the obstacle ellipses and the lidar
    returns, :mod:`~baselines.classical.clearance`) is at most R_R + ``margin`` (or, with the
@@ -42,8 +42,8 @@ import numpy as np
 from baselines.classical.clearance import obstacle_clearance
 from baselines.classical.speed import reference_speed
 from baselines.classical.view import EgoView
-from mca_gym.geometry import wrap_angle
-from mca_gym.vehicle import VehicleParams, integrate_arc
+from mca_gym.simulator.geometry import wrap_angle
+from mca_gym.simulator.vehicle import VehicleParams, integrate_arc
 
 
 @dataclass(frozen=True)

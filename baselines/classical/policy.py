@@ -19,8 +19,8 @@ from baselines.classical.dwa import DWAConfig, dwa_command
 from baselines.classical.pure_pursuit import PursuitConfig, pursuit_command
 from baselines.classical.view import EgoView, decode
 from baselines.mca_analytic.selection import saturate_and_rate_limit
-from mca_gym.observation import ObservationLayout
-from mca_gym.vehicle import VehicleParams, command_to_action
+from mca_gym.tasks.observation import ObservationLayout
+from mca_gym.simulator.vehicle import VehicleParams, command_to_action
 
 
 class ClassicalPolicy:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from baselines.classical.speed import reference_speed
 from baselines.classical.view import EgoView
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 
 def reference_speed(distance: float, v_target: float, params: VehicleParams) -> float:

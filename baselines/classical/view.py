@@ -1,7 +1,7 @@
 """What the classical controllers read of one MCAWaypoint observation, decoded into plain numbers.
 
 Only the observation is read (the Dict or the flat form, laid out by the env's
-:class:`~mca_gym.observation.ObservationLayout`); everything is in the ego frame: the vehicle
+:class:`~mca_gym.tasks.observation.ObservationLayout`); everything is in the ego frame: the vehicle
 at the origin heading along +x. The obstacle rows give the ellipses (x, y, a, b, Omega), with
 Omega recovered from the doubled angle; padding rows (mask 0) are dropped. Lidar returns
 shorter than the sensor's range become points (x, y) where a ray met something (an ellipse or
@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from mca_gym.observation import ObservationLayout
+from mca_gym.tasks.observation import ObservationLayout
 
 #: The fields a classical controller reads.
 FIELDS = ("ego", "waypoint", "next_waypoint", "is_final", "obstacles", "obstacle_mask", "lidar")

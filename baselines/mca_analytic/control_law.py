@@ -105,9 +105,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
-from mca_gym.geometry import wrap_angle
+from mca_gym.simulator.geometry import wrap_angle
 from mca_gym.validation import require_positive
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 HALF_PI = 0.5 * math.pi
 

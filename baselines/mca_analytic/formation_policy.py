@@ -31,7 +31,7 @@ step (SB3's recurrent ``state``: pass it back); without it the filter is off.
 
 2. The target's true velocity during a reconfiguration (formation mode).
    Eq. 16-17 give the velocity of a *fixed* node; while the shape switches the node also moves in
-   the leader's frame at ``(h_dot, l_dot)`` (eq. 21 as read in :mod:`mca_gym.formation`:
+   the leader's frame at ``(h_dot, l_dot)`` (eq. 21 as read in :mod:`mca_gym.tasks.virtual_targets`:
    ``k_r e_f exp(-k_r (t - t_r))``, up to 1 m/s backwards and 0.8 m/s sideways with the
    defaults), which the observed ``v_T`` and ``theta_T`` leave out. The observation's
    ``target_velocity`` is the target's full velocity (d/dt of eq. 15); turned into the leader's
@@ -114,9 +114,9 @@ from baselines.mca_analytic.selection import (
     mca_command,
     saturate_and_rate_limit,
 )
-from mca_gym.geometry import wrap_angle
+from mca_gym.simulator.geometry import wrap_angle
 from mca_gym.validation import require_non_negative, require_positive
-from mca_gym.vehicle import VehicleParams, command_to_action
+from mca_gym.simulator.vehicle import VehicleParams, command_to_action
 
 #: Whether :func:`mca_command` takes the obstacles' velocities (the moving-obstacle extension).
 _TAKES_VELOCITIES = "obstacle_velocities" in inspect.signature(mca_command).parameters
@@ -211,7 +211,7 @@ class MCAFormationPolicy:
     """The paper's MCA for one follower of the formation env (see the module docstring).
 
     ``predict`` takes one follower's observation (or a batch of them), Dict or flat, in the
-    layout of :class:`mca_gym.formation_task.FollowerObservationLayout`, and returns SB3-style
+    layout of :class:`mca_gym.tasks.formation.FollowerObservationLayout`, and returns SB3-style
     ``(action, state)``: ``state`` holds each observation's filtered leader curvature of the
     previous call (item 1); pass it back with the next observation of the same follower (None
     starts afresh; ``episode_start`` True for a row discards its memory).

@@ -12,7 +12,7 @@ Only what the env publishes is read (infos and observations). Prints:
 * success rate (the leader reached its final waypoint) and collisions (episodes that ended on a
   contact, any vehicle; and followers' own contacts);
 * formation error (distance to the virtual target, m): RMS over the steps and the mean of the
-  worst 50% of steps (:func:`mca_gym.metrics.worst_fraction_mean`), per follower then averaged
+  worst 50% of steps (:func:`mca_gym.evaluation.metrics.worst_fraction_mean`), per follower then averaged
   over followers and episodes (as the leaderboard's ``formation_error_rms_m`` and
   ``formation_error_worst50_m``), and the largest step error;
 * the followers' RMS steering rate (rad/s) once the formation has settled on a straight stretch:
@@ -37,8 +37,8 @@ import numpy as np
 
 from baselines.mca_analytic.formation_policy import MCAFormationPolicy
 from mca_gym.envs import formation_v0
-from mca_gym.generator import suite_seeds
-from mca_gym.metrics import worst_fraction_mean
+from mca_gym.scenarios.generator import suite_seeds
+from mca_gym.evaluation.metrics import worst_fraction_mean
 
 #: How long (s) the leader must have driven straight with fixed nodes before a step counts as settled.
 SETTLE_S = 10.0

@@ -1,7 +1,7 @@
 """`MCAPolicy`: the analytic MCA as a policy with stable-baselines3's ``predict``.
 
 It reads only the observation (the Dict or the flat form of MCAWaypoint, laid out by the
-env's :class:`~mca_gym.observation.ObservationLayout`), runs the hierarchical action selection
+env's :class:`~mca_gym.tasks.observation.ObservationLayout`), runs the hierarchical action selection
 of Fig. 10 (:func:`baselines.mca_analytic.selection.mca_command`) in the ego frame, and returns
 the normalized action, so the leaderboard evaluates it exactly like an SB3 model.
 
@@ -21,8 +21,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from baselines.mca_analytic.selection import MCAConfig, mca_command
-from mca_gym.observation import ObservationLayout
-from mca_gym.vehicle import VehicleParams, command_to_action
+from mca_gym.tasks.observation import ObservationLayout
+from mca_gym.simulator.vehicle import VehicleParams, command_to_action
 
 
 #: The observation fields the policy reads (the rest, lidar and next waypoint, it ignores).

@@ -18,9 +18,9 @@ import numpy as np
 
 import mca_gym  # noqa: F401
 from baselines.mca_analytic import MCAPolicy
-from mca_gym.aggregate import aggregate_iqm
-from mca_gym.generator import suite_seeds
-from mca_gym.metrics import at_rate_limit, rms, steering_rate
+from mca_gym.evaluation.aggregate import aggregate_iqm
+from mca_gym.scenarios.generator import suite_seeds
+from mca_gym.evaluation.metrics import at_rate_limit, rms, steering_rate
 
 
 def run_suite(env_id: str, seeds: list[int]) -> dict:

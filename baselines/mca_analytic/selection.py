@@ -71,7 +71,7 @@ from baselines.mca_analytic.control_law import (
 )
 from baselines.mca_analytic.limit_cycle import influence_ellipse, limit_cycle_setpoint
 from mca_gym.validation import require_non_negative, require_positive
-from mca_gym.vehicle import VehicleParams, rate_limit
+from mca_gym.simulator.vehicle import VehicleParams, rate_limit
 
 #: The vehicle's pose in its own frame.
 EGO_POSE = (0.0, 0.0, 0.0)

@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import mca_gym  # noqa: F401  (registers the environments)
 from baselines.rl.config import ConfigError
-from mca_gym.generator import suite_seeds
+from mca_gym.scenarios.generator import suite_seeds
 
 PARALLEL_ENVS: dict[str, Any] = {"formation_v0": "mca_gym.envs.formation_v0:parallel_env"}
 """PettingZoo env ids -> ``"module:function"`` of their ``parallel_env(**kwargs)`` (or the function itself)."""

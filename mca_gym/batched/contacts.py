@@ -2,10 +2,10 @@
 
 The vehicle is the circle of radius R_R at O_m. Its clearance is the distance from O_m to the
 nearest obstacle ellipse or wall segment minus R_R, capped at
-:data:`mca_gym.world.CLEARANCE_CAP`; it touches something when the clearance is negative.
+:data:`mca_gym.simulator.world.CLEARANCE_CAP`; it touches something when the clearance is negative.
 
 The pymunk env measures against 64-gons that straddle the ellipses (within about 2 mm of
-them, :data:`mca_gym.world.ELLIPSE_VERTICES`), so the two agree to that band.
+them, :data:`mca_gym.simulator.world.ELLIPSE_VERTICES`), so the two agree to that band.
 
 Point-to-ellipse distance (:func:`point_ellipse_distance`) uses the fixed-point iteration on
 the ellipse's evolute (C. Chatfield, "A simple method for distance to ellipse", 2017): in the
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from mca_gym.batched.state import BatchState, ObstacleGeometry, take
-from mca_gym.world import CLEARANCE_CAP
+from mca_gym.simulator.world import CLEARANCE_CAP
 
 EVOLUTE_ITERATIONS = 6
 """Iterations of the evolute method (each gains several digits; 6 reach ~1e-12 m here)."""

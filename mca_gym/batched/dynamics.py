@@ -1,9 +1,9 @@
-"""The tricycle of eq. 6-7 for N vehicles at once: :mod:`mca_gym.vehicle`'s formulas on arrays.
+"""The tricycle of eq. 6-7 for N vehicles at once: :mod:`mca_gym.simulator.vehicle`'s formulas on arrays.
 
 :func:`rate_limit` and :func:`integrate_arc` are the elementwise forms of
-:func:`mca_gym.vehicle.rate_limit` and :func:`mca_gym.vehicle.integrate_arc` (same branches, same
+:func:`mca_gym.simulator.vehicle.rate_limit` and :func:`mca_gym.simulator.vehicle.integrate_arc` (same branches, same
 operations, so the results agree to the last bits), and :func:`advance` is
-:meth:`mca_gym.world.World.step`'s vehicle update: commands saturated to the vehicle's ranges,
+:meth:`mca_gym.simulator.world.World.step`'s vehicle update: commands saturated to the vehicle's ranges,
 then per substep the rate limits followed by the exact arc, then the heading wrapped.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from mca_gym.batched.state import BatchState
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 
 def rate_limit(current: np.ndarray, command: np.ndarray, max_rate: float, dt: float) -> np.ndarray:
@@ -28,7 +28,7 @@ def integrate_arc(
     """Exact solution of eq. 6 over ``dt`` for constant (v, gamma), elementwise (heading not wrapped).
 
     The chord is v dt sinc(d_theta / 2) along theta + d_theta / 2, with the series form for
-    |d_theta / 2| < 1e-6, as in :func:`mca_gym.vehicle.integrate_arc`.
+    |d_theta / 2| < 1e-6, as in :func:`mca_gym.simulator.vehicle.integrate_arc`.
     """
     d_theta = v * np.tan(gamma) / wheelbase * dt
     half = 0.5 * d_theta

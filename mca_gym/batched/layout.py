@@ -1,8 +1,8 @@
 """Per-layout arrays of the batched core, computed once per layout and cached.
 
-A :class:`LayoutArrays` holds what the batched step needs of one :class:`~mca_gym.scenario.Scenario`
+A :class:`LayoutArrays` holds what the batched step needs of one :class:`~mca_gym.scenarios.schema.Scenario`
 as flat numpy arrays: the targets of Algorithm 1 (eq. 14 headings from
-:class:`mca_gym.task.WaypointTask`), the obstacle ellipses with their lidar coefficients, and
+:class:`mca_gym.tasks.waypoint.WaypointTask`), the obstacle ellipses with their lidar coefficients, and
 the wall segments. :class:`LayoutCache` keeps the arrays of recently used layout seeds, so a
 reset costs a few row copies instead of a layout generation (2-3 ms).
 """
@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mca_gym.generator import generate_scenario
-from mca_gym.scenario import Scenario
-from mca_gym.task import WaypointTask
-from mca_gym.vehicle import VehicleParams
+from mca_gym.scenarios.generator import generate_scenario
+from mca_gym.scenarios.schema import Scenario
+from mca_gym.tasks.waypoint import WaypointTask
+from mca_gym.simulator.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
-"""The range sensor of N vehicles at once: :class:`mca_gym.sensors.Lidar`'s closed form, batched.
+"""The range sensor of N vehicles at once: :class:`mca_gym.simulator.sensors.Lidar`'s closed form, batched.
 
 The ray-ellipse (a quadratic in the ellipse's scaled frame) and ray-segment intersections are
-the formulas of :mod:`mca_gym.sensors`, term for term. What is batched is the bookkeeping: the
+the formulas of :mod:`mca_gym.simulator.sensors`, term for term. What is batched is the bookkeeping: the
 (vehicle, object) pairs within range are listed once (``np.nonzero``), and each pair is tested
 only against the rays inside the angular sector it can occupy, the sector subtended by the
 obstacle's bounding circle (radius max(a, b)) or by the part of the wall within range. The
@@ -65,7 +65,7 @@ def _ellipses(state, geo, theta, angles, max_range, flat) -> None:
         return
     a, b = take(state.a, rows, f), take(state.b, rows, f)
     c, s, omega = take(state.ocos, rows, f), take(state.osin, rows, f), take(state.om, rows, f)
-    # Ray origin in each ellipse's frame, scaled to the unit circle (as in mca_gym.sensors).
+    # Ray origin in each ellipse's frame, scaled to the unit circle (as in mca_gym.simulator.sensors).
     ox = -(c * relx + s * rely) / a
     oy = -(-s * relx + c * rely) / b
     qc_pair = ox * ox + oy * oy - 1.0

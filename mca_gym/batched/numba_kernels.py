@@ -3,10 +3,10 @@
 Two compiled loops over the episodes replace the numpy passes of one step:
 :func:`advance_and_update` (eq. 6-7 with the rate limits, moving obstacles, Algorithm 1) and
 :func:`sense` (clearance and the flat observation with the lidar). The scalar formulas are
-those of the package, compiled as they are: :func:`mca_gym.vehicle.integrate_arc`,
-:func:`mca_gym.vehicle.rate_limit`; the angle wrap, the ray-ellipse and
+those of the package, compiled as they are: :func:`mca_gym.simulator.vehicle.integrate_arc`,
+:func:`mca_gym.simulator.vehicle.rate_limit`; the angle wrap, the ray-ellipse and
 ray-segment intersections and the evolute iteration are written term for term as in
-:func:`mca_gym.geometry.wrap_angle_array`, :mod:`mca_gym.sensors` and :mod:`mca_gym.batched.contacts`. A numpy and a numba run of the
+:func:`mca_gym.simulator.geometry.wrap_angle_array`, :mod:`mca_gym.simulator.sensors` and :mod:`mca_gym.batched.contacts`. A numpy and a numba run of the
 same episodes agree to ~1e-12 (libm rounding), which the parity tests check.
 
 Why: numpy pays a few microseconds per call, and a step is a few hundred calls, which bounds
@@ -24,8 +24,8 @@ import math
 import numba
 import numpy as np
 
-from mca_gym.geometry import TWO_PI
-from mca_gym.vehicle import integrate_arc, rate_limit
+from mca_gym.simulator.geometry import TWO_PI
+from mca_gym.simulator.vehicle import integrate_arc, rate_limit
 
 _jit = numba.njit(cache=True, nogil=True)
 _arc = _jit(integrate_arc)
@@ -34,7 +34,7 @@ _rate = _jit(rate_limit)
 
 @_jit
 def _wrap(angle):
-    """:func:`mca_gym.geometry.wrap_angle_array` for one angle (numba has no math.fmod)."""
+    """:func:`mca_gym.simulator.geometry.wrap_angle_array` for one angle (numba has no math.fmod)."""
     if -math.pi < angle <= math.pi:
         return angle
     return math.pi - (math.pi - angle) % TWO_PI
@@ -194,7 +194,7 @@ def sense(
             obs[o + 6] = c * vx[i, m] + s * vy[i, m]
             obs[o + 7] = -s * vx[i, m] + c * vy[i, m]
             obs[slices[5] + p] = 1.0
-        # ---- lidar (mca_gym.sensors' formulas; rays that miss a bounding circle are skipped)
+        # ---- lidar (mca_gym.simulator.sensors' formulas; rays that miss a bounding circle are skipped)
         o = slices[6]
         for q in range(n_rays):
             angs[q] = rel_angles[q] + ti

@@ -1,7 +1,7 @@
 """The flat MCAWaypoint observation of N vehicles at once.
 
-Same fields, order and clipping as :func:`mca_gym.observation.fill_waypoint_observation` with
-the layout of :class:`mca_gym.observation.ObservationLayout`: ego, waypoint, next waypoint,
+Same fields, order and clipping as :func:`mca_gym.tasks.observation.fill_waypoint_observation` with
+the layout of :class:`mca_gym.tasks.observation.ObservationLayout`: ego, waypoint, next waypoint,
 is_final, the K nearest obstacle rows (ranked by centre distance minus the larger semi-axis,
 ties in index order) with their mask, and the lidar, all in the vehicle's frame.
 """
@@ -12,7 +12,7 @@ import numpy as np
 
 from mca_gym.batched.lidar import scan
 from mca_gym.batched.state import BatchState, ObstacleGeometry, take
-from mca_gym.observation import ObservationLayout
+from mca_gym.tasks.observation import ObservationLayout
 
 
 def observe(state: BatchState, geo: ObstacleGeometry, layout: ObservationLayout, relative_angles: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mca_gym.config import RewardWeights
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 TERMS = ("progress", "waypoint", "success", "collision", "steering_rate", "acceleration", "time")
 """The term names, in the order of :class:`RewardWeights` (and of the weighted sum)."""

@@ -1,6 +1,6 @@
 """Algorithm 1 (sequential target reaching, sec. III-A) for N episodes at once.
 
-The elementwise form of :meth:`mca_gym.task.WaypointTask.update`: an intermediate waypoint T_j
+The elementwise form of :meth:`mca_gym.tasks.waypoint.WaypointTask.update`: an intermediate waypoint T_j
 is left when (d <= E_dis and |e_theta| <= E_angle) or when the vehicle has crossed the Y_Tj
 axis (x^Tj >= 0); the final one ends the task with success when d <= E_dis. At most one switch
 per step.
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mca_gym.batched.state import BatchState
-from mca_gym.geometry import wrap_angle_array
+from mca_gym.simulator.geometry import wrap_angle_array
 
 
 @dataclass

@@ -4,7 +4,7 @@ Description
     The single-vehicle task of :class:`mca_gym.envs.waypoint.MCAWaypointEnv`, stepped for all N
     episodes at once with no Python loop over episodes in ``step``: the same vehicle (eq. 6-7,
     :mod:`mca_gym.batched.dynamics`), task (Algorithm 1, eq. 14, :mod:`mca_gym.batched.task`),
-    layouts (:func:`mca_gym.generator.generate_scenario`, same seed sets), flat observation,
+    layouts (:func:`mca_gym.scenarios.generator.generate_scenario`, same seed sets), flat observation,
     reward terms, cost, termination and truncation. It exists for training throughput; the
     pymunk env stays the canonical one (the leaderboard scores with it).
 
@@ -57,12 +57,12 @@ from mca_gym.batched.reward import TERMS, reward_terms, weighted_sum
 from mca_gym.batched.state import BatchState, ObstacleGeometry
 from mca_gym.config import RewardWeights, SensorConfig, waypoint_env_settings
 from mca_gym.envs.waypoint import CONTROL_PERIOD
-from mca_gym.generator import SUITES
-from mca_gym.observation import ObservationLayout
-from mca_gym.scenario import ScenarioSpec, load_scenario
-from mca_gym.sensors import Lidar
-from mca_gym.vehicle import VehicleParams, action_to_command
-from mca_gym.world import CLEARANCE_CAP
+from mca_gym.scenarios.generator import SUITES
+from mca_gym.tasks.observation import ObservationLayout
+from mca_gym.scenarios.schema import ScenarioSpec, load_scenario
+from mca_gym.simulator.sensors import Lidar
+from mca_gym.simulator.vehicle import VehicleParams, action_to_command
+from mca_gym.simulator.world import CLEARANCE_CAP
 
 _RESET_OPTIONS = {"layout_seed", "reset_mask"}
 BACKENDS = ("numpy", "numba")

@@ -2,8 +2,8 @@
 
 This is the dynamic multi-vehicle navigation of the paper's section IV (leader-follower
 formation with smooth reconfiguration, Fig. 13-15) and the platoon of section III-B
-(Adouane, RoMoCo 2017). The task logic lives in :mod:`mca_gym.formation_task`; this class is a
-thin front end over :class:`mca_gym.world.World` and :class:`mca_gym.formation_task.FormationTask`.
+(Adouane, RoMoCo 2017). The task logic lives in :mod:`mca_gym.tasks.formation`; this class is a
+thin front end over :class:`mca_gym.simulator.world.World` and :class:`mca_gym.tasks.formation.FormationTask`.
 
 Description
     A leader drives through its waypoints; every follower tracks its own virtual dynamic
@@ -27,22 +27,22 @@ Agents
 
 Action Space
     For every agent ``Box(-1, 1, (2,), float32)``: [speed, steering] mapped to [v_min, v_max] and
-    [-gamma_max, gamma_max] as in MCAWaypoint (:func:`mca_gym.vehicle.action_to_command`), under
+    [-gamma_max, gamma_max] as in MCAWaypoint (:func:`mca_gym.simulator.vehicle.action_to_command`), under
     the same actuator rate limits. Out-of-range values are clipped; a wrongly shaped or
     non-finite action, a missing or an unknown agent raise ValueError and change nothing.
 
 Observation Space
     Followers: a Dict (``observation_format="dict"``) or the same values as one flat Box
-    (``"flat"``), laid out by :class:`mca_gym.formation_task.FollowerObservationLayout` (ego
+    (``"flat"``), laid out by :class:`mca_gym.tasks.formation.FollowerObservationLayout` (ego
     speed and steering; the virtual target in the ego frame with v_T, omega_T, c_T; the target's
     velocity over the ground, the node's motion during a shape switch included; a one-hot of the
     follower's own label; the other vehicles' positions and velocities; the K nearest obstacle
     ellipses with mask; the lidar).
-    A learning leader observes MCAWaypoint's :class:`mca_gym.observation.ObservationLayout`.
+    A learning leader observes MCAWaypoint's :class:`mca_gym.tasks.observation.ObservationLayout`.
 
 Rewards
     Each agent's reward is ``sum(weight * term)`` of its named terms
-    (:class:`mca_gym.formation_task.FormationRewardWeights` for followers,
+    (:class:`mca_gym.tasks.formation.FormationRewardWeights` for followers,
     :class:`mca_gym.config.RewardWeights` for a learning leader), in ``info["reward_terms"]``.
     ``info["cost"]`` is 1.0 when the agent's vehicle ends the step in contact or with a
     clearance below ``safety_margin``, else 0.0.
@@ -72,9 +72,9 @@ Arguments
     "obstacles" | "narrow"), ``scenario``, ``seed_set``, ``observation_format``, ``leader``
     ("scripted" | "agent" | "policy"; default: "policy" when ``leader_policy`` is given),
     ``leader_policy``, ``vehicle``, ``sensors``, ``task``
-    (:class:`mca_gym.formation_task.FormationTaskConfig` or dict), ``reward_weights``,
+    (:class:`mca_gym.tasks.formation.FormationTaskConfig` or dict), ``reward_weights``,
     ``leader_reward_weights``, ``safety_margin`` (m), ``n_substeps``, ``max_cycles``,
-    ``render_mode``, ``render_config`` (:class:`mca_gym.rendering.RenderConfig` or dict). Unknown
+    ``render_mode``, ``render_config`` (:class:`mca_gym.envs.rendering.RenderConfig` or dict). Unknown
     arguments raise ValueError.
 
 Version History
@@ -93,7 +93,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from mca_gym.config import RewardWeights, SensorConfig, from_mapping
-from mca_gym.formation_scenario import (
+from mca_gym.scenarios.formation import (
     FORMATION_DIFFICULTIES,
     MAX_FOLLOWERS,
     FormationScenario,
@@ -103,7 +103,7 @@ from mca_gym.formation_scenario import (
     generate_formation_scenario,
     load_formation_scenario,
 )
-from mca_gym.formation_task import (
+from mca_gym.tasks.formation import (
     MODES,
     FollowerObservationLayout,
     FormationRewardWeights,
@@ -112,13 +112,13 @@ from mca_gym.formation_task import (
     follower_observations,
     weighted,
 )
-from mca_gym.generator import SUITES
-from mca_gym.observation import ObservationLayout, fill_waypoint_observation
-from mca_gym.rendering import RenderConfig, RenderingMixin
-from mca_gym.sensors import Lidar
-from mca_gym.vehicle import VehicleParams, action_to_command, validate_action
+from mca_gym.scenarios.generator import SUITES
+from mca_gym.tasks.observation import ObservationLayout, fill_waypoint_observation
+from mca_gym.envs.rendering import RenderConfig, RenderingMixin
+from mca_gym.simulator.sensors import Lidar
+from mca_gym.simulator.vehicle import VehicleParams, action_to_command, validate_action
 from mca_gym.validation import check_env_numbers, check_integer, check_reset_options
-from mca_gym.world import World
+from mca_gym.simulator.world import World
 
 CONTROL_PERIOD = 0.1
 """T_s, the control period, in s (as in the paper's experiments)."""

@@ -4,13 +4,13 @@ This is the sequential target-reaching task of the paper's section III (Adouane,
 
 Description
     A tricycle vehicle (eq. 6-7) starts at ``scenario.start`` and must pass its waypoints in
-    order; the current waypoint advances by Algorithm 1 (:mod:`mca_gym.task`). Obstacles are
+    order; the current waypoint advances by Algorithm 1 (:mod:`mca_gym.tasks.waypoint`). Obstacles are
     ellipses (h, k, a, b, Omega), possibly moving; walls are segments. Physics and contacts
-    are pymunk's (:mod:`mca_gym.world`); the control period is T_s = 0.1 s.
+    are pymunk's (:mod:`mca_gym.simulator.world`); the control period is T_s = 0.1 s.
 
 Action Space
     ``Box(-1, 1, (2,), float32)``: [speed command, steering command], mapped linearly to
-    [v_min, v_max] and [-gamma_max, gamma_max] (:func:`mca_gym.vehicle.action_to_command`).
+    [v_min, v_max] and [-gamma_max, gamma_max] (:func:`mca_gym.simulator.vehicle.action_to_command`).
     The actual speed and steering follow the command under the actuator rate limits. An
     out-of-range action is clipped to [-1, 1]; a wrongly shaped or non-finite one raises
     ValueError and leaves the environment untouched.
@@ -18,7 +18,7 @@ Action Space
 Observation Space
     A Dict of ego-frame fields (``observation_format="dict"``, the default) or the same values
     as one flat Box (``observation_format="flat"``), laid out by
-    :class:`mca_gym.observation.ObservationLayout` (see the README table).
+    :class:`mca_gym.tasks.observation.ObservationLayout` (see the README table).
 
 Rewards
     ``sum(weight * term)`` over the named terms of :class:`mca_gym.config.RewardWeights`; the
@@ -38,7 +38,7 @@ Arguments
     ``difficulty``, ``scenario``, ``seed_set``, ``observation_format``, ``vehicle``
     (:class:`VehicleParams` or dict), ``sensors`` (:class:`SensorConfig` or dict),
     ``reward_weights`` (:class:`RewardWeights` or dict), ``safety_margin`` (m), ``n_substeps``,
-    ``render_mode``, ``render_config`` (:class:`mca_gym.rendering.RenderConfig` or dict: picture
+    ``render_mode``, ``render_config`` (:class:`mca_gym.envs.rendering.RenderConfig` or dict: picture
     size, and a camera that frames the layout or follows the vehicle).
 
 Version History
@@ -55,15 +55,15 @@ import numpy as np
 from gymnasium import spaces
 
 from mca_gym.config import RewardWeights, SensorConfig, from_mapping, waypoint_env_settings, waypoint_reward_terms
-from mca_gym.generator import SUITES, generate_scenario
-from mca_gym.observation import ObservationLayout, fill_waypoint_observation
-from mca_gym.rendering import RenderConfig, RenderingMixin
-from mca_gym.scenario import Scenario, ScenarioSpec, load_scenario
-from mca_gym.sensors import Lidar
-from mca_gym.task import WaypointTask
+from mca_gym.scenarios.generator import SUITES, generate_scenario
+from mca_gym.tasks.observation import ObservationLayout, fill_waypoint_observation
+from mca_gym.envs.rendering import RenderConfig, RenderingMixin
+from mca_gym.scenarios.schema import Scenario, ScenarioSpec, load_scenario
+from mca_gym.simulator.sensors import Lidar
+from mca_gym.tasks.waypoint import WaypointTask
 from mca_gym.validation import check_reset_options
-from mca_gym.vehicle import VehicleParams, action_to_command, validate_action
-from mca_gym.world import World
+from mca_gym.simulator.vehicle import VehicleParams, action_to_command, validate_action
+from mca_gym.simulator.world import World
 
 CONTROL_PERIOD = 0.1
 """T_s, the control period, in s (as in the paper's experiments)."""

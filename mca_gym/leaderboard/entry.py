@@ -8,7 +8,7 @@ An entry is ``<out>/<env id>/<entry name>.json`` with these keys (``schema_versi
 ``env``             env details: ``kind`` (runner), ``difficulty``, ``observation_format``,
                     ``control_period_s``, ``safety_margin_m``, ``wheelbase_m``.
 ``suite``           ``name``, ``seeds`` (the layout seeds played, in order), ``seeds_hash``
-                    (:func:`mca_gym.generator.seeds_hash` of ``seeds``), ``num_episodes``,
+                    (:func:`mca_gym.scenarios.generator.seeds_hash` of ``seeds``), ``num_episodes``,
                     ``complete`` (all seeds of the suite were played).
 ``policy``          spec of the first run (see :mod:`mca_gym.leaderboard.specs`).
 ``reference``       true for the analytic reference (``mca``).
@@ -20,9 +20,9 @@ An entry is ``<out>/<env id>/<entry name>.json`` with these keys (``schema_versi
                     (user-given details: algorithm, timesteps, seed, wall time...) or null,
                     ``observation_format`` the policy read.
 ``episodes``        one object per (run, seed): ``run`` index, ``seed``, ``metrics``
-                    (:func:`mca_gym.metrics.episode_metrics`, NaN written as null).
+                    (:func:`mca_gym.evaluation.metrics.episode_metrics`, NaN written as null).
 ``aggregates``      per metric: ``n``, ``mean``, ``mean_ci_low``, ``mean_ci_high``, ``iqm``,
-                    ``iqm_ci_low``, ``iqm_ci_high`` (:func:`mca_gym.aggregate.aggregate_metrics`).
+                    ``iqm_ci_low``, ``iqm_ci_high`` (:func:`mca_gym.evaluation.aggregate.aggregate_metrics`).
 ``aggregation``     how: ``layout`` (runs x episodes), ``num_runs``, ``num_episodes``,
                     ``reps``, ``confidence``, ``bootstrap_seed``, ``method``.
 ``trajectories``    the first episodes' paths of run 0: ``run``, ``seed``, ``stride``,
@@ -56,7 +56,7 @@ from pathlib import Path
 from typing import Any
 
 import mca_gym
-from mca_gym.aggregate import DEFAULT_REPS, aggregate_metrics
+from mca_gym.evaluation.aggregate import DEFAULT_REPS, aggregate_metrics
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.paths import repo_root
 
@@ -147,7 +147,7 @@ def compute_aggregates(episodes: Sequence[Mapping[str, Any]], num_runs: int) -> 
     summaries = aggregate_metrics(runs, reps=DEFAULT_REPS, confidence=CONFIDENCE, seed=BOOTSTRAP_SEED)
     aggregation = {
         "method": "mean and IQM (25% trimmed mean) with percentile CIs of the stratified bootstrap "
-        "(rliable), NaN scores left out; mca_gym.aggregate",
+        "(rliable), NaN scores left out; mca_gym.evaluation.aggregate",
         "layout": "runs x episodes" if num_runs > 1 else "episodes (one run)",
         "num_runs": num_runs,
         "num_episodes": len(runs[0]) if runs else 0,

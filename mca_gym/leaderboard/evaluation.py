@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mca_gym.generator import SUITES, seeds_hash
+from mca_gym.scenarios.generator import SUITES, seeds_hash
 from mca_gym.leaderboard.entry import (
     SCHEMA_VERSION,
     check_name,

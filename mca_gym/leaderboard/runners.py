@@ -39,7 +39,7 @@ class EpisodeResult:
 
     seed: int
     metrics: dict[str, float | None]
-    """:func:`mca_gym.metrics.episode_metrics`, JSON-safe (NaN as None)."""
+    """:func:`mca_gym.evaluation.metrics.episode_metrics`, JSON-safe (NaN as None)."""
     trajectory: dict[str, Any] | None
     """Subsampled paths and the layout, when asked for (see :func:`trajectory_record`)."""
 
@@ -124,7 +124,7 @@ def trajectory_record(seed: int, paths: dict[str, tuple[np.ndarray, np.ndarray]]
 
 
 def layout_record(scenario: Any) -> dict[str, Any]:
-    """Compact, rounded layout of a :class:`mca_gym.scenario.Scenario`, for the plots."""
+    """Compact, rounded layout of a :class:`mca_gym.scenarios.schema.Scenario`, for the plots."""
     return {
         "start": _round(scenario.start, 4),
         "waypoints": [_round(w[:2]) for w in scenario.waypoints],
@@ -139,7 +139,7 @@ def layout_record(scenario: Any) -> dict[str, Any]:
 
 
 def _make_waypoint(env_id: str, observation_format: str) -> gym.Env:
-    from mca_gym.recording import RecordEpisode
+    from mca_gym.evaluation.recording import RecordEpisode
 
     return RecordEpisode(gym.make(env_id, observation_format=observation_format, disable_env_checker=True))
 
@@ -199,7 +199,7 @@ def _waypoint_check(env_id: str, source: PolicySource, seed: int) -> None:
 
 
 def _waypoint_play(env_id: str, source: PolicySource, seed: int, keep_trajectory: bool) -> EpisodeResult:
-    from mca_gym.metrics import episode_metrics, to_json_safe
+    from mca_gym.evaluation.metrics import episode_metrics, to_json_safe
 
     with contextlib.closing(_make_waypoint(env_id, source.observation_format)) as env:
         _drive(env, source, seed, max_steps=None)
@@ -305,8 +305,8 @@ def _formation_check(env_id: str, source: PolicySource, seed: int) -> None:
 
 
 def _formation_play(env_id: str, source: PolicySource, seed: int, keep_trajectory: bool) -> EpisodeResult:
-    from mca_gym.metrics import episode_metrics, to_json_safe
-    from mca_gym.recording import trace_from_steps
+    from mca_gym.evaluation.metrics import episode_metrics, to_json_safe
+    from mca_gym.evaluation.recording import trace_from_steps
 
     with contextlib.closing(_make_formation(env_id, source.observation_format)) as env:
         rec = _formation_drive(env, source, seed, max_steps=None)

@@ -37,8 +37,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from mca_gym.aggregate import aggregate_iqm, aggregate_mean
-from mca_gym.metrics import METRICS
+from mca_gym.evaluation.aggregate import aggregate_iqm, aggregate_mean
+from mca_gym.evaluation.metrics import METRICS
 
 #: Cap of each reference-normalized term of the composite score.
 RATIO_CAP = 2.0
@@ -74,7 +74,7 @@ class Column:
 
     @property
     def lower_is_better(self) -> bool | None:
-        """Direction of the metric (from :data:`mca_gym.metrics.METRICS`)."""
+        """Direction of the metric (from :data:`mca_gym.evaluation.metrics.METRICS`)."""
         info = METRICS.get(self.metric)
         return None if info is None else info.lower_is_better
 

@@ -7,7 +7,7 @@ Three stages, each reported separately:
    naming the field, exit status 2), not a difference.
 2. **Consistency** (:func:`check_consistency`), re-derived from the code, never read from
    the entry: the seeds are exactly the first ``suite.num_episodes`` seeds of the named suite
-   of :data:`mca_gym.generator.SUITES` (set, order, count), ``seeds_hash`` and ``complete``
+   of :data:`mca_gym.scenarios.generator.SUITES` (set, order, count), ``seeds_hash`` and ``complete``
    are recomputed from that definition; the episodes are exactly one per (run, seed), in
    order, without duplicates or extras; ``env`` is what the env's runner describes now; each
    run's spec, import path, checkpoint (path, hashes) and observation form are what parsing
@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mca_gym.generator import SUITES, seeds_hash
+from mca_gym.scenarios.generator import SUITES, seeds_hash
 from mca_gym.leaderboard.entry import check_name, compute_aggregates, package_versions, read_entry
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.evaluation import TRAJECTORY_EPISODES, check_workers, parse_stored_spec, play_runs
@@ -259,11 +259,11 @@ def expected_seeds(entry: Mapping[str, Any]) -> list[int]:
     """The seeds an entry must hold: the first ``suite.num_episodes`` of its named suite.
 
     Raises:
-        LeaderboardError: for a suite that :data:`mca_gym.generator.SUITES` does not define.
+        LeaderboardError: for a suite that :data:`mca_gym.scenarios.generator.SUITES` does not define.
     """
     suite = entry["suite"]
     if suite["name"] not in SUITES:
-        raise LeaderboardError(f"suite.name {suite['name']!r} is not a suite of mca_gym.generator ({', '.join(SUITES)})")
+        raise LeaderboardError(f"suite.name {suite['name']!r} is not a suite of mca_gym.scenarios.generator ({', '.join(SUITES)})")
     return list(SUITES[suite["name"]][: suite["num_episodes"]])
 
 

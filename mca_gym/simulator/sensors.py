@@ -5,7 +5,7 @@ obstacle ellipse, wall segment or other vehicle's circle, up to ``max_range`` (t
 LIDAR reaches 10 m). Intersections are computed in closed form and vectorized over rays and
 objects with numpy (a ray against an ellipse is a quadratic in the ellipse's scaled frame).
 They agree with the pymunk collision shapes to within the polygon error of
-:data:`mca_gym.world.ELLIPSE_VERTICES` (about 1 cm).
+:data:`mca_gym.simulator.world.ELLIPSE_VERTICES` (about 1 cm).
 
 The map sensor (:func:`nearest_obstacles`) gives the ellipse parameters of the K nearest
 obstacles, as an offline road map would (sec. II-A).
@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from mca_gym.world import World
+from mca_gym.simulator.world import World
 
 
 class Lidar:

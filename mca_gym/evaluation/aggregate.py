@@ -244,7 +244,7 @@ def aggregate_metrics(
     """Summarize per-episode metric dicts (see the module docstring for the two layouts).
 
     Args:
-        episodes: episode dicts from :func:`mca_gym.metrics.episode_metrics` (or JSON, with
+        episodes: episode dicts from :func:`mca_gym.evaluation.metrics.episode_metrics` (or JSON, with
             None for NaN), flat or as runs x episodes.
         metrics: names to aggregate; default: every name found in any episode, sorted.
         reps, confidence, seed: bootstrap replicates, CI coverage and Generator seed; every

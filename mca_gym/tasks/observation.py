@@ -33,12 +33,12 @@ from typing import TYPE_CHECKING, Mapping
 import numpy as np
 from gymnasium import spaces
 
-from mca_gym.sensors import obstacle_offsets, rank_obstacles
+from mca_gym.simulator.sensors import obstacle_offsets, rank_obstacles
 
 if TYPE_CHECKING:
-    from mca_gym.sensors import Lidar
-    from mca_gym.task import WaypointTask
-    from mca_gym.world import World
+    from mca_gym.simulator.sensors import Lidar
+    from mca_gym.tasks.waypoint import WaypointTask
+    from mca_gym.simulator.world import World
 
 POSITION_BOUND = 500.0
 """Bound of the ego-frame positions in the observation space, in m (values are clipped to it)."""
@@ -146,7 +146,7 @@ def fill_obstacles(
     """Write the ``obstacles`` rows and ``obstacle_mask`` of the k nearest ellipses seen from (x, y, theta).
 
     ``c`` and ``s`` are cos(theta) and sin(theta); ``flat`` must hold zeros in those fields.
-    ``rel`` and ``score`` are :func:`mca_gym.sensors.obstacle_offsets` at (x, y) if already known.
+    ``rel`` and ``score`` are :func:`mca_gym.simulator.sensors.obstacle_offsets` at (x, y) if already known.
     """
     if not world.n_obstacles or k <= 0:
         return
@@ -174,7 +174,7 @@ def fill_waypoint_observation(
 ) -> np.ndarray:
     """Fill ``flat`` (zeros, MCAWaypoint's :class:`ObservationLayout`) for vehicle 0; return its lidar scan.
 
-    One pass of geometry (:func:`mca_gym.sensors.obstacle_offsets`) serves the obstacle rows and the lidar.
+    One pass of geometry (:func:`mca_gym.simulator.sensors.obstacle_offsets`) serves the obstacle rows and the lidar.
     """
     s = world.vehicles[0]
     c, sn = math.cos(s.theta), math.sin(s.theta)

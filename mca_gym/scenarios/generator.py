@@ -31,8 +31,8 @@ import math
 
 import numpy as np
 
-from mca_gym.scenario import DEFAULT_WAYPOINT_SPEED, Obstacle, Scenario
-from mca_gym.vehicle import VehicleParams
+from mca_gym.scenarios.schema import DEFAULT_WAYPOINT_SPEED, Obstacle, Scenario
+from mca_gym.simulator.vehicle import VehicleParams
 
 DIFFICULTIES = ("open", "cluttered", "corridor", "dynamic")
 

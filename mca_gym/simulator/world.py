@@ -6,7 +6,7 @@ ellipses (vertices just outside, edge midpoints just inside: for semi-axes up to
 boundaries lie within about 2 mm of each other); static
 ones hang on the space's static body and moving ones on kinematic bodies with a constant
 velocity. Walls are segments. Each vehicle is a kinematic body carrying a circle of radius R_R,
-moved along the exact arcs of :mod:`mca_gym.vehicle`. Contacts and clearances are pymunk
+moved along the exact arcs of :mod:`mca_gym.simulator.vehicle`. Contacts and clearances are pymunk
 queries (``shape_query``, ``point_query_nearest``); nothing here re-implements collision tests.
 
 For the sensors the world also keeps the obstacles' ellipse parameters as numpy arrays,
@@ -18,13 +18,15 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 import pymunk
 
-from mca_gym.scenario import Obstacle
-from mca_gym.vehicle import VehicleParams, integrate_arc, rate_limit
+from mca_gym.simulator.vehicle import VehicleParams, integrate_arc, rate_limit
+
+if TYPE_CHECKING:  # the scenario layer sits above the simulator; only its type is named here
+    from mca_gym.scenarios.schema import Obstacle
 
 ELLIPSE_VERTICES = 64
 """Vertices of the polygon that stands for an ellipse in pymunk."""

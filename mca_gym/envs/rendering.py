@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from mca_gym.world import ellipse_polygon
+from mca_gym.simulator.world import ellipse_polygon
 
 if TYPE_CHECKING:
-    from mca_gym.scenario import Scenario
+    from mca_gym.scenarios.schema import Scenario
 
 CAMERAS = ("layout", "follow")
 """``layout``: the whole layout, fitted and centred; ``follow``: a fixed-size view centred on vehicle 0."""
@@ -310,7 +310,7 @@ def save_trajectory_png(
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Ellipse
 
-    from mca_gym.task import waypoint_headings
+    from mca_gym.tasks.waypoint import waypoint_headings
 
     fig, ax = plt.subplots(figsize=(7, 7))
     for ob in scenario.obstacles:

@@ -43,7 +43,7 @@ from typing import Any, Iterable, Mapping, Sequence, Union
 
 import numpy as np
 
-from mca_gym.geometry import point_ellipse_distance, point_segment_distance
+from mca_gym.simulator.geometry import point_ellipse_distance, point_segment_distance
 from mca_gym.validation import check_keys, check_number
 
 ScenarioSpec = Union[str, "os.PathLike[str]", Mapping[str, Any], "Scenario"]
@@ -276,11 +276,11 @@ def parse_scenario(data: Mapping[str, Any], vehicle_radius: float | None = None,
 def simulated_excess(axes: tuple[float, float]) -> float:
     """How far the polygon that stands for an ellipse in the physics reaches outside it, in m.
 
-    :func:`mca_gym.world.ellipse_polygon` puts its vertices on the ellipse scaled by
+    :func:`mca_gym.simulator.world.ellipse_polygon` puts its vertices on the ellipse scaled by
     2 / (1 + cos(pi / n)), so no point of the polygon lies farther than (scale - 1) max(a, b)
     outside the ellipse.
     """
-    from mca_gym.world import ELLIPSE_VERTICES  # the world imports this module
+    from mca_gym.simulator.world import ELLIPSE_VERTICES  # the world imports this module
 
     return (2.0 / (1.0 + math.cos(math.pi / ELLIPSE_VERTICES)) - 1.0) * max(axes)
 

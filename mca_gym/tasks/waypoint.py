@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mca_gym.geometry import to_frame, wrap_angle
+from mca_gym.simulator.geometry import to_frame, wrap_angle
 
 
 def waypoint_headings(start_xy: tuple[float, float], xy: np.ndarray) -> np.ndarray:

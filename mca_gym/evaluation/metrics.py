@@ -1,6 +1,6 @@
 """Per-episode metrics of tracking, smoothness, safety and efficiency, from an EpisodeTrace.
 
-Conventions shared by every metric (see :mod:`mca_gym.recording` for the row layout):
+Conventions shared by every metric (see :mod:`mca_gym.evaluation.recording` for the row layout):
 
 * Statistics of the state ("over the episode") use the post-step state rows 1..N; the reset
   row 0 serves only as the initial condition of finite differences and of the path length.
@@ -10,7 +10,7 @@ Conventions shared by every metric (see :mod:`mca_gym.recording` for the row lay
 * ``rms`` of an empty set is 0.0 (e.g. the jerk of a one-step episode).
 * Metric dictionaries are ``dict[str, float]``; the only non-finite value is NaN for
   ``time_to_complete_s`` of an unsuccessful episode ("undefined", not "zero"). Use
-  :func:`to_json_safe` to write NaN as JSON ``null``; :mod:`mca_gym.aggregate` skips NaN.
+  :func:`to_json_safe` to write NaN as JSON ``null``; :mod:`mca_gym.evaluation.aggregate` skips NaN.
 
 :func:`episode_metrics` computes the lot; :data:`METRICS` lists every name with its unit.
 """
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mca_gym.recording import EpisodeTrace
+from mca_gym.evaluation.recording import EpisodeTrace
 
 #: Cap of the time to collision, s: a TTC above it (or an obstacle not approached at all)
 #: is reported as this value, which keeps ``min_ttc_s`` finite and JSON-safe.

@@ -2,7 +2,7 @@
 
 This module is the *task* layer of the formation environment: what the leader drives along,
 where every follower's virtual target is, when the shape switches, the observations and the
-named reward terms. It reads and commands a :class:`mca_gym.world.World` (vehicle 0 is the
+named reward terms. It reads and commands a :class:`mca_gym.simulator.world.World` (vehicle 0 is the
 leader, vehicle k + 1 is follower k) and knows nothing of PettingZoo.
 
 Leader
@@ -20,7 +20,7 @@ Leader
 
 Virtual targets (``mode="formation"``)
     Follower k tracks the node ``f_k = (h_k, l_k)`` of the current shape, turned into a pose,
-    speed, yaw rate by eq. 15-19 (:func:`mca_gym.formation.virtual_target_from_curvature`, the
+    speed, yaw rate by eq. 15-19 (:func:`mca_gym.tasks.virtual_targets.virtual_target_from_curvature`, the
     curvature form, finite on straight lines). The target's path curvature is
     ``c_T = omega_T / v_T`` (the rigid-body value ``c_L / |(1 - l c_L, h c_L)|`` when v_T ~ 0).
 
@@ -37,7 +37,7 @@ Shape switching (eq. 20-21)
     straight extension beyond it (where pure pursuit aims at the end) is never driven. Moving
     obstacles are not part of the map.
 
-    Nodes move by :class:`mca_gym.formation.FormationSchedule` (eq. 20-21 as read there: every
+    Nodes move by :class:`mca_gym.tasks.virtual_targets.FormationSchedule` (eq. 20-21 as read there: every
     node continuous in time). Its clock is the *leader's* clock ``tau``, which advances by
     ``|v_L| T_s / leader_speed`` per step: with the scripted leader at cruise it is the time;
     when the leader slows down the reconfiguration slows with it. On a straight path at the
@@ -51,7 +51,7 @@ Shape switching (eq. 20-21)
     together, never exceeds v_max (the followers' top speed).
 
 Platoon (``mode="platoon"``)
-    The leader's path is recorded in a :class:`mca_gym.platoon.PathHistory`. With
+    The leader's path is recorded in a :class:`mca_gym.tasks.platoon.PathHistory`. With
     ``platoon_reference="predecessor"`` (default) follower k tracks the point of the leader's
     path a curvilinear distance ``platoon_distance`` behind the vehicle ahead of it (the leader
     for follower 0); the vehicle ahead's own curvilinear position is its target's plus its
@@ -81,15 +81,15 @@ import numpy as np
 import pymunk
 
 from mca_gym.config import RewardWeights, waypoint_reward_terms
-from mca_gym.formation import K_R_DEFAULT, FormationSchedule, virtual_target_from_curvature
-from mca_gym.formation_scenario import FormationScenario
-from mca_gym.geometry import wrap_angle
-from mca_gym.observation import AXIS_BOUND, POSITION_BOUND, SPEED_BOUND, ObservationLayout, fill_obstacles
-from mca_gym.platoon import PathHistory, arc_point
-from mca_gym.sensors import Lidar, nearest_obstacles
-from mca_gym.task import SwitchEvent, WaypointTask
-from mca_gym.vehicle import VehicleParams
-from mca_gym.world import World
+from mca_gym.tasks.virtual_targets import K_R_DEFAULT, FormationSchedule, virtual_target_from_curvature
+from mca_gym.scenarios.formation import FormationScenario
+from mca_gym.simulator.geometry import wrap_angle
+from mca_gym.tasks.observation import AXIS_BOUND, POSITION_BOUND, SPEED_BOUND, ObservationLayout, fill_obstacles
+from mca_gym.tasks.platoon import PathHistory, arc_point
+from mca_gym.simulator.sensors import Lidar, nearest_obstacles
+from mca_gym.tasks.waypoint import SwitchEvent, WaypointTask
+from mca_gym.simulator.vehicle import VehicleParams
+from mca_gym.simulator.world import World
 
 MODES = ("formation", "platoon")
 """Ways the followers' targets are defined."""
@@ -161,7 +161,7 @@ class FormationTaskConfig:
 class FormationRewardWeights:
     """Weights of a follower's named reward terms; the reward is sum(weight * term).
 
-    The terms are listed in :mod:`mca_gym.formation_task` ("Reward terms").
+    The terms are listed in :mod:`mca_gym.tasks.formation` ("Reward terms").
     """
 
     progress: float = 1.0
@@ -277,7 +277,7 @@ def follower_observations(
     out[:, sl["neighbours"]] = pair[_others(n)].view(np.float64).reshape(n, -1)
     m = world.n_obstacles
     if m and k > 0:
-        # The ranking of :func:`mca_gym.sensors.nearest_obstacles`, for all followers at once.
+        # The ranking of :func:`mca_gym.simulator.sensors.nearest_obstacles`, for all followers at once.
         rel_o = world.obstacle_centers.view(np.complex128)[:, 0][None, :] - zf  # (n, m)
         score = np.abs(rel_o) - world.obstacle_axes.max(axis=1)[None, :]
         kk = min(k, m)
@@ -463,7 +463,7 @@ class ReferencePath:
         """(x, y) of the path at arc length s (m); an end of the path beyond it.
 
         Between two samples the path is the circular arc through both along which the heading
-        turns from one sample's to the next's (:func:`mca_gym.platoon.arc_point`): exact on the
+        turns from one sample's to the next's (:func:`mca_gym.tasks.platoon.arc_point`): exact on the
         straights and corner arcs, and continuous and smooth in s, where a chord between samples
         would wobble by its sagitta.
         """

@@ -72,7 +72,7 @@ node moves backwards relative to the leader at most at ``k_r |e_h|`` (at ``t = t
 straight line the target keeps moving forward over the ground while ``k_r |e_h| <= v_L``, which
 is how ``k_r`` is "designed according to the dynamic of the leader". Its speed over the ground
 there is ``|(v_L + g e_h, g e_l)|``, ``g = k_r exp(-k_r (t - t_r))``: the formation env's default
-k_r also keeps that within the followers' v_max (:func:`mca_gym.formation_task.default_k_r`).
+k_r also keeps that within the followers' v_max (:func:`mca_gym.tasks.formation.default_k_r`).
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mca_gym.geometry import wrap_angle
+from mca_gym.simulator.geometry import wrap_angle
 
 FORMATIONS: dict[str, tuple[tuple[float, float], ...]] = {
     "triangle": ((-5.0, 4.0), (-5.0, -4.0)),

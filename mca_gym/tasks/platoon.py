@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mca_gym.geometry import wrap_angle
+from mca_gym.simulator.geometry import wrap_angle
 
 PLATOON_DISTANCE: float = 5.0
 """Curvilinear distance between the leader and the point its follower tracks, in m (sec. III-B)."""

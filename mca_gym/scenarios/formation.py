@@ -1,12 +1,12 @@
 """Formation scenario schema (paper sec. IV, Fig. 13-15) and its seeded generator.
 
-A formation scenario is a single-vehicle scenario of :mod:`mca_gym.scenario` for the **leader**
+A formation scenario is a single-vehicle scenario of :mod:`mca_gym.scenarios.schema` for the **leader**
 (its keys keep their meaning: ``start`` and ``waypoints`` are the leader's) plus the
 formation keys::
 
     {"start": [x, y, theta],                       # the leader's start
      "waypoints": [[x, y], [x, y, v_T], ...],      # the leader's waypoints
-     "obstacles": [...], "walls": [...],           # as in mca_gym.scenario
+     "obstacles": [...], "walls": [...],           # as in mca_gym.scenarios.schema
      "e_dis": 0.5, "e_angle": 0.35, "time_limit": 200.0,
      "follower_starts": [[x, y, theta], ...],      # optional, one per follower
      "formations": {"triangle": [[h, l], ...], "line": [[h, l], ...]},   # optional
@@ -17,15 +17,15 @@ Units: metres, radians, seconds. A node (h, l) is a follower's virtual-target of
 leader's frame (eq. 15): h along the leader's heading (negative = behind), l to its left.
 Follower k takes node k of every shape (the label H_i of sec. IV-A is kept across switches).
 
-Defaults: ``formations`` are :func:`mca_gym.formation.formation_nodes` of every shape of
-:data:`mca_gym.formation.FORMATIONS` for the number of followers (``n_followers``, else the
+Defaults: ``formations`` are :func:`mca_gym.tasks.virtual_targets.formation_nodes` of every shape of
+:data:`mca_gym.tasks.virtual_targets.FORMATIONS` for the number of followers (``n_followers``, else the
 length of ``follower_starts``, else 2); ``formation`` is ``"triangle"`` when present, else the
 first shape; ``narrow_formation`` is ``"line"`` when present and not the initial shape, else
 null (no shape switching). ``follower_starts`` left out means "at the initial nodes, heading
 like the leader" (or, in platoon mode, in a column behind the leader: see
 :func:`default_follower_starts`).
 
-Validation is that of :func:`mca_gym.scenario.parse_scenario` for the leader's keys (with its
+Validation is that of :func:`mca_gym.scenarios.schema.parse_scenario` for the leader's keys (with its
 ranges), and: unknown keys, shapes with different follower counts, nodes that are not finite or
 lie beyond ``NODE_BOUND`` (|h|, |l| <= 100 m), more than ``MAX_FOLLOWERS`` (100) followers or
 ``MAX_SHAPES`` (100) shapes, a leader path longer than ``MAX_PATH_LENGTH`` (10 km), two nodes of
@@ -35,7 +35,7 @@ starts that overlap an obstacle, a wall, the leader or each other all raise Valu
 the field.
 
 :func:`generate_formation_scenario` draws layouts from ``numpy.random.default_rng`` of the
-layout seed alone; the seed suites are those of :data:`mca_gym.generator.SUITES`. Levels:
+layout seed alone; the seed suites are those of :data:`mca_gym.scenarios.generator.SUITES`. Levels:
 
 - ``open``: waypoints only, inside an arena of walls;
 - ``obstacles``: static ellipses scattered off the path, every one leaving the initial shape
@@ -59,10 +59,10 @@ from typing import Any, Mapping, Sequence, Union
 
 import numpy as np
 
-from mca_gym.formation import DEFAULT_SPACING, FORMATIONS, formation_nodes
-from mca_gym.generator import SUITES, _box_walls, _far_from_obstacles, _random_axes, suite_seeds
-from mca_gym.geometry import point_segment_distance
-from mca_gym.scenario import (
+from mca_gym.tasks.virtual_targets import DEFAULT_SPACING, FORMATIONS, formation_nodes
+from mca_gym.scenarios.generator import SUITES, _box_walls, _far_from_obstacles, _random_axes, suite_seeds
+from mca_gym.simulator.geometry import point_segment_distance
+from mca_gym.scenarios.schema import (
     Obstacle,
     Scenario,
     _is_list,
@@ -74,7 +74,7 @@ from mca_gym.scenario import (
     read_scenario_file,
 )
 from mca_gym.validation import check_integer, check_keys
-from mca_gym.vehicle import VehicleParams
+from mca_gym.simulator.vehicle import VehicleParams
 
 FormationScenarioSpec = Union[str, "os.PathLike[str]", Mapping[str, Any], "FormationScenario"]
 
@@ -113,7 +113,7 @@ NODE_BOUND = 100.0
 """Largest |h| and |l| of a node, in m."""
 MAX_PATH_LENGTH = 10_000.0
 """Longest leader path (start to the final waypoint), in m: the reference path is sampled every
-0.25 m at reset (:data:`mca_gym.formation_task.PATH_SPACING`), so this bounds that work."""
+0.25 m at reset (:data:`mca_gym.tasks.formation.PATH_SPACING`), so this bounds that work."""
 
 __all__ = [
     "FORMATION_DIFFICULTIES",
@@ -331,7 +331,7 @@ def generate_formation_scenario(
     """The formation layout of ``layout_seed`` at a difficulty level (see the module docstring).
 
     The layout depends on (layout_seed, difficulty, n_followers, spacing) only; the default
-    shapes of :data:`mca_gym.formation.FORMATIONS` are included, initial shape ``triangle``,
+    shapes of :data:`mca_gym.tasks.virtual_targets.FORMATIONS` are included, initial shape ``triangle``,
     narrow shape ``line``, and the followers start at the triangle's nodes.
     """
     if difficulty not in FORMATION_DIFFICULTIES:
