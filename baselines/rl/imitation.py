@@ -22,6 +22,10 @@ fine-tuned with PPO later. Its loss (``--loss``):
   so expert actions on the bounds have a finite likelihood.
 - ``mse``: regression of the Gaussian's mean on the expert's action (``log_std`` unchanged).
 
+Each step's loss is weighted by ``--avoid-weight`` where the expert's controller is avoiding an
+obstacle ('avoid' or 'recover', ``MCAPolicy.last_modes``) and by 1 where it is reaching the
+waypoint ('target'); the loss is the weighted mean.
+
 Observation normalization is what ``mca-leaderboard`` applies to ``sb3:ppo:RUN/model.zip``: a
 ``VecNormalize`` (settings from the YAML: ``clip_obs`` 10, ``epsilon`` 1e-8) saved as
 ``vecnormalize.pkl`` beside the model. Its observation statistics are the mean and variance of
@@ -31,20 +35,35 @@ leaderboard applies before ``predict``.
 
 DAgger (Ross et al., 2011): round 0 is BC on ``--demos`` expert episodes; each of the
 ``--rounds`` rounds rolls out the current learner (deterministic) for ``--round-episodes``
-episodes, in the first round executing the expert's action instead with probability
-``--beta``, labels every visited observation with the expert's action, adds them to the
-dataset and trains on the whole aggregate (warm start from the previous round's weights).
-Every collected step is one expert query (the expert labels every step, executed or not).
+episodes, executing the expert's action instead with probability
+beta_k = ``--beta`` * ``--beta-decay`` ** (k - 1) in round k >= 1 (the default decay 0 mixes the
+expert in round 1 only), labels every visited observation with the expert's action, adds them
+to the dataset and trains on the whole aggregate (warm start from the previous round's
+weights). Every collected step is one expert query (the expert labels every step, executed or not).
 
-A run writes ``<out>/<env>__<method>__s<seed>/``: ``model.zip``, ``vecnormalize.pkl`` and
-``training.json`` (expert, expert queries, env steps, rounds, wall time, validation success
-and collisions per round, hyperparameters, versions).
+A run writes ``<out>/<env>__<method>__s<seed>/``:
+
+- ``model.zip``, ``vecnormalize.pkl``: the last round's learner;
+- ``rounds/<k>/``: round k's learner and the steps it collected (``data.npz``);
+- ``best/``: the round with the highest validation success (then fewest collisions, then the
+  later round), with ``best.json`` saying which (what ``baselines.rl.ship`` ships);
+- ``curves.csv``: the learning curves, one row per round (cumulative env steps, expert
+  queries and wall time; validation success, collisions, timeouts and RMS steering rate);
+- ``training.json``: expert, expert queries, env steps, rounds, wall time, the per-round
+  history, hyperparameters, versions.
+
+Rerunning the same command continues a stopped run from its last finished round (a larger
+``--rounds`` extends a finished DAgger run); every round draws its layouts and random numbers
+from (seed, round), so a resumed run ends with the same weights as an uninterrupted one.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
+import json
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +79,15 @@ EXPERT = "baselines.mca_analytic:MCAPolicy"
 
 METHODS = ("bc", "dagger")
 LOSSES = ("nll", "mse")
+AVOID_MODES = ("avoid", "recover")
+"""Expert controllers whose steps get ``--avoid-weight``."""
+CAN_CHANGE_ON_RESUME = ("rounds", "verbose", "torch_threads")
+"""Arguments a rerun may change; any other difference from the stopped run is an error."""
+CURVE_FIELDS = (
+    "round", "env_steps", "expert_queries", "wall_time_s", "dataset_size", "beta", "loss_after",
+    "val_episodes", "val_success_rate", "val_collision_rate", "val_timeout_rate", "val_steering_rate_rms_rad_s",
+)
+"""Columns of ``curves.csv`` (env steps, expert queries and wall time are cumulative)."""
 
 
 @dataclass
@@ -79,7 +107,11 @@ class ImitationArgs:
     round_episodes: int = 50
     """Learner episodes per DAgger round."""
     beta: float = 0.5
-    """Probability of executing the expert's action instead of the learner's in the first DAgger round (0: pure learner)."""
+    """Probability of executing the expert's action instead of the learner's in DAgger round 1 (0: pure learner)."""
+    beta_decay: float = 0.0
+    """Round k >= 1 executes the expert with probability beta * beta_decay**(k-1) (0: round 1 only)."""
+    avoid_weight: float = 1.0
+    """Loss weight of the steps where the expert avoids an obstacle ('avoid', 'recover'); 'target' steps weigh 1."""
     max_steps: int | None = None
     """Cap on the env steps of one collection (the demos, each round); default: none, whole episodes."""
     epochs: int = 10
@@ -125,8 +157,11 @@ def check_args(args: ImitationArgs) -> None:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     if args.max_steps is not None and args.max_steps < 1:
         raise ConfigError(f"--max-steps must be >= 1, got {args.max_steps}")
-    if not 0.0 <= args.beta <= 1.0:
-        raise ConfigError(f"--beta must be in [0, 1], got {args.beta}")
+    for name in ("beta", "beta_decay"):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            raise ConfigError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(args, name)}")
+    if not (np.isfinite(args.avoid_weight) and args.avoid_weight > 0.0):
+        raise ConfigError(f"--avoid-weight must be a finite number > 0, got {args.avoid_weight}")
     if not args.learning_rate > 0.0:
         raise ConfigError(f"--learning-rate must be > 0, got {args.learning_rate}")
 
@@ -136,17 +171,33 @@ def run_name(args: ImitationArgs) -> str:
     return args.run_name or f"{args.env}__{args.method}__s{args.seed}"
 
 
+def round_beta(args: ImitationArgs, k: int) -> float:
+    """Probability of executing the expert's action in round ``k`` (1 for the demonstrations, k = 0)."""
+    return 1.0 if k == 0 else args.beta * args.beta_decay ** (k - 1)
+
+
+def round_seed(seed: int, k: int) -> int:
+    """Seed of the train-layout draw of round ``k`` (env copy i gets this + i): seed + 1000 k."""
+    return seed + 1000 * k
+
+
 # ------------------------------------------------------------------- dataset
 @dataclass
 class Dataset:
-    """Aggregated (raw observation, expert action) pairs."""
+    """Aggregated (raw observation, expert action) pairs, and whether the expert was avoiding an obstacle."""
 
     obs: np.ndarray
     actions: np.ndarray
+    avoiding: np.ndarray | None = None
+    """(N,) bool: the expert's controller was 'avoid' or 'recover'; None: all False."""
+
+    def __post_init__(self) -> None:
+        if self.avoiding is None:
+            self.avoiding = np.zeros(len(self.obs), bool)
 
     @classmethod
     def empty(cls, obs_dim: int, act_dim: int) -> "Dataset":
-        return cls(np.zeros((0, obs_dim), np.float32), np.zeros((0, act_dim), np.float32))
+        return cls(np.zeros((0, obs_dim), np.float32), np.zeros((0, act_dim), np.float32), np.zeros(0, bool))
 
     def __len__(self) -> int:
         return len(self.obs)
@@ -155,6 +206,22 @@ class Dataset:
         """Append ``other``'s pairs (DAgger's aggregation)."""
         self.obs = np.concatenate([self.obs, other.obs])
         self.actions = np.concatenate([self.actions, other.actions])
+        self.avoiding = np.concatenate([self.avoiding, other.avoiding])
+
+    def weights(self, avoid_weight: float) -> np.ndarray:
+        """Per-step loss weights: ``avoid_weight`` where the expert avoided, 1 elsewhere."""
+        return np.where(self.avoiding, np.float32(avoid_weight), np.float32(1.0)).astype(np.float32)
+
+    def save(self, path: Path) -> None:
+        """Write ``obs``, ``actions``, ``avoiding`` to ``path`` (.npz, atomically)."""
+        tmp = path.with_name(path.stem + ".tmp.npz")
+        np.savez(tmp, obs=self.obs, actions=self.actions, avoiding=self.avoiding)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path) -> "Dataset":
+        with np.load(path) as z:
+            return cls(z["obs"], z["actions"], z["avoiding"])
 
 
 @dataclass
@@ -179,12 +246,13 @@ def collect(
 ) -> Collection:
     """Step ``venv`` (raw flat observations) until ``episodes`` episodes end (or ``max_steps`` steps).
 
-    Every visited observation is labelled with ``expert.predict``; the executed action is the
-    expert's with probability ``beta`` (per step and copy), else ``learner(obs)``'s
-    (``learner=None``: always the expert's). The venv is reset first.
+    Every visited observation is labelled with ``expert.predict`` (and its controller from
+    ``expert.last_modes``); the executed action is the expert's with probability ``beta`` (per
+    step and copy), else ``learner(obs)``'s (``learner=None``: always the expert's). The venv
+    is reset first.
     """
     rng = rng if rng is not None else np.random.default_rng()
-    obs_list, act_list = [], []
+    obs_list, act_list, avoid_list = [], [], []
     done_episodes = steps = executed = 0
     obs = venv.reset()
     while done_episodes < episodes and (max_steps is None or steps < max_steps):
@@ -192,6 +260,7 @@ def collect(
         labels = np.asarray(labels, dtype=np.float32).reshape(len(obs), -1)
         obs_list.append(np.array(obs, dtype=np.float32))
         act_list.append(labels)
+        avoid_list.append(np.array([mode in AVOID_MODES for mode in expert.last_modes], dtype=bool))
         if learner is None or beta >= 1.0:
             action, use_expert = labels, np.ones(len(obs), bool)
         else:
@@ -201,7 +270,7 @@ def collect(
         obs, _, dones, _ = venv.step(action)
         steps += len(labels)
         done_episodes += int(np.sum(dones))
-    data = Dataset(np.concatenate(obs_list), np.concatenate(act_list))
+    data = Dataset(np.concatenate(obs_list), np.concatenate(act_list), np.concatenate(avoid_list))
     return Collection(data, done_episodes, steps, steps, executed)
 
 
@@ -236,25 +305,35 @@ def learner_actions(model, obs: np.ndarray) -> np.ndarray:
     return np.asarray(action, dtype=np.float32)
 
 
-def imitation_loss(policy, obs, actions, loss: str = "nll"):
-    """Mean loss on normalized observations (torch tensors): ``-log pi(a|o)`` (nll) or ``|mu(o) - a|^2`` (mse)."""
+def imitation_loss(policy, obs, actions, loss: str = "nll", weights=None):
+    """Mean loss on normalized observations (torch tensors): ``-log pi(a|o)`` (nll) or ``|mu(o) - a|^2`` (mse).
+
+    ``weights`` (N,): the weighted mean sum(w l) / sum(w) instead.
+    """
+    dist = policy.get_distribution(obs)
     if loss == "nll":
-        _, log_prob, _ = policy.evaluate_actions(obs, actions)
-        return -log_prob.mean()
-    mean = policy.get_distribution(obs).distribution.mean
-    return ((mean - actions) ** 2).sum(dim=1).mean()
+        per_step = -dist.log_prob(actions)
+    else:
+        per_step = ((dist.distribution.mean - actions) ** 2).sum(dim=1)
+    if weights is None:
+        return per_step.mean()
+    return (per_step * weights).sum() / weights.sum()
 
 
-def dataset_loss(model, data: Dataset, loss: str = "nll") -> float:
-    """The imitation loss over the whole dataset, with the model's current normalization."""
+def dataset_loss(model, data: Dataset, loss: str = "nll", avoid_weight: float = 1.0) -> float:
+    """The (weighted) imitation loss over the whole dataset, with the model's current normalization."""
     import torch
 
     obs = torch.as_tensor(model.get_vec_normalize_env().normalize_obs(data.obs), dtype=torch.float32)
+    weights = None if avoid_weight == 1.0 else torch.as_tensor(data.weights(avoid_weight))
     with torch.no_grad():
-        return float(imitation_loss(model.policy, obs, torch.as_tensor(data.actions), loss))
+        return float(imitation_loss(model.policy, obs, torch.as_tensor(data.actions), loss, weights))
 
 
-def fit(model, data: Dataset, epochs: int, batch_size: int, learning_rate: float, loss: str, rng: np.random.Generator) -> float:
+def fit(
+    model, data: Dataset, epochs: int, batch_size: int, learning_rate: float, loss: str,
+    rng: np.random.Generator, avoid_weight: float = 1.0,
+) -> float:
     """Train the policy on ``data`` (observation statistics recomputed first); returns the final dataset loss."""
     import torch
 
@@ -262,6 +341,7 @@ def fit(model, data: Dataset, epochs: int, batch_size: int, learning_rate: float
     set_obs_statistics(vn, data.obs)
     obs = torch.as_tensor(vn.normalize_obs(data.obs), dtype=torch.float32)
     actions = torch.as_tensor(data.actions, dtype=torch.float32)
+    weights = None if avoid_weight == 1.0 else torch.as_tensor(data.weights(avoid_weight))
     policy = model.policy
     policy.set_training_mode(True)
     optimizer = torch.optim.Adam(policy.parameters(), lr=learning_rate)
@@ -269,24 +349,33 @@ def fit(model, data: Dataset, epochs: int, batch_size: int, learning_rate: float
         order = torch.as_tensor(rng.permutation(len(data)))
         for start in range(0, len(data), batch_size):
             idx = order[start : start + batch_size]
-            value = imitation_loss(policy, obs[idx], actions[idx], loss)
+            value = imitation_loss(policy, obs[idx], actions[idx], loss, None if weights is None else weights[idx])
             optimizer.zero_grad()
             value.backward()
             optimizer.step()
     policy.set_training_mode(False)
-    return dataset_loss(model, data, loss)
+    return dataset_loss(model, data, loss, avoid_weight)
 
 
 # ---------------------------------------------------------------- validation
 def validate(act: Callable[[np.ndarray], np.ndarray], env_id: str, layouts: Sequence[int], env_kwargs: dict | None = None) -> dict[str, Any]:
-    """Play one episode per validation layout (all in step); success and collision rates, steps."""
+    """Play one episode per validation layout (all in step).
+
+    Returns the success, collision and timeout rates, the mean over episodes of the RMS steering
+    rate (the leaderboard's ``steering_rate_rms_rad_s``) and the env steps played.
+    """
     import gymnasium as gym
 
     from baselines.rl.envs import EVAL_SEED_SET, env_kwargs_for
+    from mca_gym.evaluation.metrics import rms, steering_rate
 
     kwargs = env_kwargs_for(env_id, EVAL_SEED_SET, env_kwargs)
     envs = [gym.make(env_id, **kwargs) for _ in layouts]
-    obs = [env.reset(options={"layout_seed": int(s)})[0] for env, s in zip(envs, layouts)]
+    obs, steering = [], []
+    for env, s in zip(envs, layouts):
+        o, info = env.reset(options={"layout_seed": int(s)})
+        obs.append(o)
+        steering.append([float(info["steering"])])
     active = list(range(len(envs)))
     success, collision, steps = [False] * len(envs), [False] * len(envs), 0
     while active:
@@ -294,35 +383,143 @@ def validate(act: Callable[[np.ndarray], np.ndarray], env_id: str, layouts: Sequ
         still = []
         for i, a in zip(active, actions):
             obs[i], _, terminated, truncated, info = envs[i].step(a)
+            steering[i].append(float(info["steering"]))
             steps += 1
             if terminated or truncated:
                 success[i], collision[i] = bool(info.get("is_success")), bool(info.get("collision"))
             else:
                 still.append(i)
         active = still
+    rates = [rms(steering_rate(np.array(g), env.unwrapped.control_period)) for g, env in zip(steering, envs)]
     for env in envs:
         env.close()
     n = len(envs)
-    return {"episodes": n, "success_rate": sum(success) / n, "collision_rate": sum(collision) / n, "env_steps": steps}
+    return {
+        "episodes": n,
+        "success_rate": sum(success) / n,
+        "collision_rate": sum(collision) / n,
+        "timeout_rate": sum(not (s or c) for s, c in zip(success, collision)) / n,
+        "steering_rate_rms_rad_s": float(np.mean(rates)),
+        "env_steps": steps,
+    }
+
+
+# ------------------------------------------------------------ run folder
+def curve_row(row: dict[str, Any]) -> dict[str, Any]:
+    """The ``curves.csv`` row of one round's history entry (validation columns empty without validation)."""
+    val = row.get("validation") or {}
+    out = {
+        "round": row["round"],
+        "env_steps": row["cumulative_env_steps"],
+        "expert_queries": row["cumulative_expert_queries"],
+        "wall_time_s": row["wall_time_s"],
+        "dataset_size": row["dataset_size"],
+        "beta": row["beta"],
+        "loss_after": row["loss_after"],
+    }
+    for key in ("episodes", "success_rate", "collision_rate", "timeout_rate", "steering_rate_rms_rad_s"):
+        out[f"val_{key}"] = val.get(key, "")
+    return out
+
+
+def write_curves(path: Path, history: Sequence[dict[str, Any]]) -> None:
+    """Write ``curves.csv`` (columns :data:`CURVE_FIELDS`) from the round history, atomically."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CURVE_FIELDS)
+        writer.writeheader()
+        for row in history:
+            writer.writerow(curve_row(row))
+    tmp.replace(path)
+
+
+def read_curves(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a ``curves.csv`` as float arrays (NaN where a round has no validation)."""
+    with open(path, encoding="utf-8", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in CURVE_FIELDS}
+
+
+def best_round(history: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    """The round with the highest validation success, then fewest collisions, then the latest; None without validation."""
+    scored = [r for r in history if r.get("validation")]
+    if not scored:
+        return None
+    return max(scored, key=lambda r: (r["validation"]["success_rate"], -r["validation"]["collision_rate"], r["round"]))
+
+
+def _check_resume(record: dict[str, Any], args: ImitationArgs, run_dir: Path) -> None:
+    """ConfigError unless the stopped run in ``run_dir`` was started with the same arguments (but :data:`CAN_CHANGE_ON_RESUME`)."""
+    before = record.get("args") or {}
+    now = dataclasses.asdict(args)
+    for key, value in now.items():
+        if key in CAN_CHANGE_ON_RESUME or key in ("out", "run_name"):
+            continue
+        if before.get(key, value) != value:
+            raise ConfigError(
+                f"--{key.replace('_', '-')} is {value!r} but {run_dir} was started with {before.get(key)!r}; "
+                "rerun with the same arguments to continue it, or choose another --out/--run-name"
+            )
+
+
+def _resume(run_dir: Path, record: dict[str, Any], args: ImitationArgs, model, data: Dataset) -> list[dict[str, Any]]:
+    """Load the finished rounds of a stopped run into ``model`` and ``data``; returns their history."""
+    history = list(record.get("round_history") or [])
+    for row in history:
+        data.extend(Dataset.load(run_dir / "rounds" / str(row["round"]) / "data.npz"))
+    if history:
+        model.set_parameters(str(run_dir / "rounds" / str(history[-1]["round"]) / "model.zip"), exact_match=True, device="cpu")
+        set_obs_statistics(model.get_vec_normalize_env(), data.obs)
+    return history
+
+
+def _save_round(run_dir: Path, model, got: Collection, k: int, history: Sequence[dict[str, Any]]) -> None:
+    """Write round k's learner and steps to ``rounds/<k>/``, the learner to the run folder, ``best/`` and ``curves.csv``."""
+    from baselines.rl.callbacks import save_model_and_stats, write_json
+
+    folder = run_dir / "rounds" / str(k)
+    save_model_and_stats(model, folder)
+    got.data.save(folder / "data.npz")
+    save_model_and_stats(model, run_dir)
+    best = best_round(history)
+    if best is not None and best["round"] == k:
+        (run_dir / "best").mkdir(exist_ok=True)
+        for name in ("model.zip", "vecnormalize.pkl"):
+            shutil.copyfile(folder / name, run_dir / "best" / name)
+        write_json(run_dir / "best" / "best.json", {
+            "round": k,
+            "criterion": "validation success rate, then fewest collisions, then the later round",
+            "validation": best["validation"],
+            "cumulative_env_steps": best["cumulative_env_steps"],
+            "cumulative_expert_queries": best["cumulative_expert_queries"],
+            "wall_time_s": best["wall_time_s"],
+        })
+    write_curves(run_dir / "curves.csv", history)
 
 
 # ---------------------------------------------------------------------- run
 def train(args: ImitationArgs) -> Path:
-    """Run BC or DAgger; writes model.zip, vecnormalize.pkl and training.json; returns the run folder."""
+    """Run (or continue) BC or DAgger; writes the run folder described in the module docstring; returns it."""
     check_args(args)
     import torch
 
     from baselines.mca_analytic import MCAPolicy
     from baselines.rl import envs as envs_mod
-    from baselines.rl.callbacks import save_model_and_stats, write_json
+    from baselines.rl.callbacks import write_json
     from baselines.rl.train import git_commit, package_versions
 
+    run_dir = Path(args.out) / run_name(args)
+    n_rounds = 1 + (args.rounds if args.method == "dagger" else 0)
+    previous = json.loads((run_dir / "training.json").read_text(encoding="utf-8")) if (run_dir / "training.json").exists() else None
+    if previous is not None:
+        _check_resume(previous, args, run_dir)
+        if len(previous.get("round_history") or []) >= n_rounds:
+            raise ConfigError(
+                f"{run_dir} already has {len(previous['round_history'])} rounds; "
+                "pass a larger --rounds to continue it, or choose another --out/--run-name"
+            )
     torch.set_num_threads(args.torch_threads)
     torch.manual_seed(args.seed)
-    rng = np.random.default_rng(args.seed)
-    run_dir = Path(args.out) / run_name(args)
-    if (run_dir / "training.json").exists():
-        raise ConfigError(f"{run_dir} already exists; choose another --out/--run-name")
     run_dir.mkdir(parents=True, exist_ok=True)
 
     params = cfg.load_hyperparams("ppo", args.env, None, list(args.hyperparams))
@@ -332,7 +529,6 @@ def train(args: ImitationArgs) -> Path:
     model = make_learner(venv, params, args.seed)
     layouts = envs_mod.validation_layouts(args.n_eval_episodes) if args.n_eval_episodes > 0 else []
 
-    started = time.time()
     record: dict[str, Any] = {
         "method": args.method,
         "algorithm": "ppo",
@@ -353,25 +549,35 @@ def train(args: ImitationArgs) -> Path:
         "args": dataclasses.asdict(args),
         "package_versions": package_versions(),
         "git_commit": git_commit(),
+        "device": "cpu",
         "status": "running",
     }
     data = Dataset.empty(venv.observation_space.shape[0], venv.action_space.shape[0])
-    totals = {"env_steps": 0, "expert_queries": 0, "eval_env_steps": 0}
-    history: list[dict[str, Any]] = []
-    n_rounds = 1 + (args.rounds if args.method == "dagger" else 0)
-    for k in range(n_rounds):
+    history = _resume(run_dir, previous, args, model, data) if previous is not None else []
+    if previous is not None:
+        record["resumed_from_round"] = [*previous.get("resumed_from_round", []), len(history)]
+    last = history[-1] if history else {}
+    totals = {
+        "env_steps": last.get("cumulative_env_steps", 0),
+        "expert_queries": last.get("cumulative_expert_queries", 0),
+        "eval_env_steps": sum((r.get("validation") or {}).get("env_steps", 0) for r in history),
+    }
+    wall = float(last.get("wall_time_s", 0.0))
+    for k in range(len(history), n_rounds):
+        started = time.time()
+        rng = np.random.default_rng([args.seed, k])
+        beta = round_beta(args, k)
+        venv.seed(round_seed(args.seed, k))
         if k == 0:
             got = collect(venv, expert, None, args.demos, max_steps=args.max_steps, rng=rng)
-            beta = 1.0
         else:
-            beta = args.beta if k == 1 else 0.0
             got = collect(venv, expert, lambda o: learner_actions(model, o), args.round_episodes, beta, args.max_steps, rng)
         data.extend(got.data)
         totals["env_steps"] += got.env_steps
         totals["expert_queries"] += got.expert_queries
         set_obs_statistics(model.get_vec_normalize_env(), data.obs)
-        before = dataset_loss(model, data, args.loss)
-        after = fit(model, data, args.epochs, args.batch_size, args.learning_rate, args.loss, rng)
+        before = dataset_loss(model, data, args.loss, args.avoid_weight)
+        after = fit(model, data, args.epochs, args.batch_size, args.learning_rate, args.loss, rng, args.avoid_weight)
         row: dict[str, Any] = {
             "round": k,
             "beta": beta,
@@ -379,24 +585,35 @@ def train(args: ImitationArgs) -> Path:
             "env_steps": got.env_steps,
             "expert_queries": got.expert_queries,
             "expert_actions_executed": got.expert_executed,
+            "avoiding_steps": int(got.data.avoiding.sum()),
             "dataset_size": len(data),
             "loss_before": before,
             "loss_after": after,
             "cumulative_env_steps": totals["env_steps"],
-            "wall_time_s": round(time.time() - started, 2),
+            "cumulative_expert_queries": totals["expert_queries"],
+            "train_time_s": round(time.time() - started, 2),
         }
         if layouts:
             row["validation"] = validate(lambda o: learner_actions(model, o), args.env, layouts, env_kwargs)
             totals["eval_env_steps"] += row["validation"]["env_steps"]
+        wall += time.time() - started
+        row["wall_time_s"] = round(wall, 2)
         history.append(row)
-        save_model_and_stats(model, run_dir)
-        record.update(totals, rounds=k, round_history=history, dataset_size=len(data), wall_time_s=round(time.time() - started, 2))
+        _save_round(run_dir, model, got, k, history)
+        best = best_round(history)
+        record.update(
+            totals, rounds=k, round_history=history, dataset_size=len(data), wall_time_s=row["wall_time_s"],
+            best_round=None if best is None else best["round"],
+        )
         write_json(run_dir / "training.json", record)
         if args.verbose:
             val = row.get("validation", {})
             print(
                 f"round {k}: {got.episodes} episodes, {got.env_steps} steps, dataset {len(data)}, loss {before:.3f} -> {after:.3f}"
-                + (f", validation success {val['success_rate']:.2f} collisions {val['collision_rate']:.2f}" if val else "")
+                + (f", validation success {val['success_rate']:.2f} collisions {val['collision_rate']:.2f}"
+                   f" steering rate {val['steering_rate_rms_rad_s']:.3f} rad/s" if val else "")
+                + f", {row['wall_time_s']:.0f} s",
+                flush=True,
             )
     venv.close()
     record["status"] = "finished"
@@ -416,7 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
     types = {"int": int, "float": float, "str": str, "int | None": int, "str | None": str}
     for f in dataclasses.fields(ImitationArgs):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        kwargs: dict[str, Any] = {"dest": f.name, "default": default, "help": helps.get(f.name, "")}
+        kwargs: dict[str, Any] = {"dest": f.name, "default": default, "help": helps.get(f.name, "").replace("%", "%%")}
         if f.name == "hyperparams":
             kwargs.update(nargs="*", metavar="KEY=VALUE")
         else:
