@@ -262,3 +262,23 @@ def test_a_rerun_with_other_arguments_or_of_a_finished_run_is_refused(tmp_path):
     with pytest.raises(ValueError, match="--rounds"):
         im.train(_tiny_dagger(tmp_path, rounds=1))
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before  # nothing changed
+
+
+def test_ship_keeps_the_expert_the_cost_and_the_curves_under_the_method_name(tmp_path, capsys):
+    from baselines.rl import ship
+
+    run = im.train(_tiny_dagger(tmp_path / "runs", rounds=1))
+    dest = tmp_path / "checkpoints"
+    assert ship.main([str(run), "--dest", str(dest)]) == 0
+    record = json.loads((run / "training.json").read_text())
+    shipped = dest / run.name
+    assert (shipped / "curves.csv").read_bytes() == (run / "curves.csv").read_bytes()
+    assert (shipped / "model.zip").read_bytes() == (run / "best" / "model.zip").read_bytes()
+    kept = json.loads((shipped / "training.json").read_text())
+    assert kept["expert"] == im.EXPERT and kept["expert_queries"] == record["expert_queries"] > 0
+    (info,) = json.loads((dest / f"{ENV}__dagger.training.json").read_text())
+    assert (info["method"], info["expert"], info["run_name"]) == ("dagger", im.EXPERT, run.name)
+    assert info["expert_queries"] == info["env_steps"] == info["total_timesteps"] == record["env_steps"]
+    assert info["checkpoint"]["round"] == record["best_round"] and info["hardware"]["device"] == "cpu"
+    out = capsys.readouterr().out
+    assert f"--policy sb3:ppo:{shipped}/model.zip" in out and "--name dagger" in out

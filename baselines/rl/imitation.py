@@ -405,6 +405,21 @@ def validate(act: Callable[[np.ndarray], np.ndarray], env_id: str, layouts: Sequ
 
 
 # ------------------------------------------------------------ run folder
+def hardware() -> dict[str, Any]:
+    """The machine that trains: CPU model, CPU count, torch device (training runs on the CPU)."""
+    import os
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return {"cpu": cpu, "cpu_count": os.cpu_count(), "device": "cpu"}
+
+
 def curve_row(row: dict[str, Any]) -> dict[str, Any]:
     """The ``curves.csv`` row of one round's history entry (validation columns empty without validation)."""
     val = row.get("validation") or {}
@@ -550,6 +565,7 @@ def train(args: ImitationArgs) -> Path:
         "package_versions": package_versions(),
         "git_commit": git_commit(),
         "device": "cpu",
+        "hardware": hardware(),
         "status": "running",
     }
     data = Dataset.empty(venv.observation_space.shape[0], venv.action_space.shape[0])

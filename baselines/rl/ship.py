@@ -27,8 +27,13 @@ KEEP_FIELDS = (
     "algorithm", "sb3_class", "env_id", "seed", "run_name", "observation_format", "train_seed_set", "eval_seed_set",
     "eval_layouts", "total_timesteps", "n_envs", "normalize", "hyperparameters", "torch_threads", "device",
     "package_versions", "git_commit", "status", "timesteps", "wall_time_s", "steps_per_second", "eval",
+    "method", "expert", "loss", "expert_queries", "env_steps", "eval_env_steps", "rounds", "dataset_size",
+    "best_round", "round_history", "resumed_from_round", "hardware",
 )
-"""The fields of a run's training.json that are shipped (machine paths and pids are dropped)."""
+"""The fields of a run's training.json that are shipped (machine paths and pids are dropped); the
+second line holds those of the imitation runs (``baselines.rl.imitation``)."""
+CURVES = "curves.csv"
+"""Learning curves written beside a run's model (imitation runs); copied when present."""
 
 
 def _read(path: Path) -> dict[str, Any]:
@@ -57,14 +62,17 @@ def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model, out / "model.zip")
     shutil.copyfile(stats, out / "vecnormalize.pkl")
+    if (run_dir / CURVES).is_file():
+        shutil.copyfile(run_dir / CURVES, out / CURVES)
     shipped = {k: record[k] for k in KEEP_FIELDS if k in record}
     shipped["shipped_checkpoint"] = selected
     (out / "training.json").write_text(json.dumps(shipped, indent=2) + "\n", encoding="utf-8")
-    return {
+    info = {
         "algorithm": record["algorithm"],
         "env_id": record["env_id"],
         "seed": record["seed"],
-        "total_timesteps": record.get("timesteps", record.get("total_timesteps")),
+        "run_name": record["run_name"],
+        "total_timesteps": record.get("timesteps", record.get("total_timesteps", record.get("env_steps"))),
         "n_envs": record.get("n_envs"),
         "wall_time_s": record.get("wall_time_s"),
         "steps_per_second": record.get("steps_per_second"),
@@ -72,6 +80,9 @@ def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
         "checkpoint": selected,
         "git_commit": record.get("git_commit"),
     }
+    if "method" in record:  # imitation: what it imitated, at what cost, where
+        info.update({k: record.get(k) for k in ("method", "expert", "expert_queries", "env_steps", "rounds", "hardware")})
+    return info
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -86,14 +97,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    methods = {(i["env_id"], i["algorithm"]) for i in infos}
+    methods = {(i["env_id"], i.get("method", i["algorithm"])) for i in infos}
     if len(methods) != 1:
         print(f"error: the runs mix env/algorithm pairs {sorted(methods)}; ship one method at a time", file=sys.stderr)
         return 2
     env_id, algo = methods.pop()
     info_path = args.dest / f"{env_id}__{algo}.training.json"
     info_path.write_text(json.dumps(infos, indent=2) + "\n", encoding="utf-8")
-    policies = " ".join(f"--policy sb3:{algo}:{args.dest / (env_id + '__' + algo + '__s' + str(i['seed']))}/model.zip" for i in infos)
+    policies = " ".join(f"--policy sb3:{i['algorithm']}:{args.dest / i['run_name']}/model.zip" for i in infos)
     print(f"wrote {info_path}\nmca-leaderboard evaluate --env {env_id} {policies} --name {algo} --training-info {info_path}")
     return 0
 
