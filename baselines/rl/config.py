@@ -136,6 +136,7 @@ META_KEYS = {
     "n_envs": "default number of parallel environment copies",
     "normalize": "VecNormalize: true/false or a dict of norm_obs, norm_reward, clip_obs, clip_reward, epsilon",
     "env_kwargs": "keyword arguments of the environment (e.g. reward_weights: {...})",
+    "approach_shaping": "potential-based shaping of the final approach for training: {weight: W, scale: SIGMA_M} (baselines/rl/shaping.py)",
 }
 """Keys of the YAML that the script uses itself (not passed to the algorithm)."""
 
@@ -275,6 +276,13 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
     for key, why in ENV_KWARGS_SET_BY_SCRIPT.items():
         if key in env_kwargs:
             raise ConfigError(f"{source}: env_kwargs.{key} may not be set: {why}")
+    if params.get("approach_shaping") is not None:
+        from baselines.rl.shaping import ApproachShapingConfig
+
+        try:
+            ApproachShapingConfig.from_mapping(params["approach_shaping"])
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {exc}") from exc
     for key in ("n_timesteps", "n_envs"):
         if key in params and (isinstance(params[key], bool) or not isinstance(params[key], (int, float)) or params[key] < 1):
             raise ConfigError(f"{source}: {key} must be a positive integer, got {params[key]!r}")

@@ -1,0 +1,161 @@
+"""Potential-based shaping of the final approach (baselines/rl/shaping.py)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+import mca_gym  # noqa: F401
+from baselines.mca_analytic.policy import MCAPolicy
+from baselines.rl import config as cfg
+from baselines.rl.shaping import IS_FINAL, WAYPOINT_XY, ApproachShaping, ApproachShapingConfig, approach_potential
+
+SIZE = 16
+
+
+def _obs(x: float, y: float, final: bool) -> np.ndarray:
+    o = np.zeros(SIZE, dtype=np.float32)
+    o[WAYPOINT_XY] = (x, y)
+    o[IS_FINAL] = 1.0 if final else 0.0
+    return o
+
+
+def test_observation_columns_match_the_env_layout() -> None:
+    env = gym.make("MCAWaypoint-v0", observation_format="flat")
+    obs, _ = env.reset(seed=3)
+    named = env.unwrapped.observation_layout.unflatten(obs)
+    np.testing.assert_array_equal(obs[WAYPOINT_XY], named["waypoint"][:2])
+    assert obs[IS_FINAL] == named["is_final"][0]
+
+
+def test_potential_hand_values() -> None:
+    obs = np.stack([_obs(3.0, 4.0, True), _obs(3.0, 4.0, False), _obs(0.0, 0.5, True)])
+    np.testing.assert_allclose(approach_potential(obs, 2.0), [math.exp(-2.5), 0.0, math.exp(-0.25)], rtol=1e-6)
+
+
+class ScriptedVecEnv(VecEnv):
+    """One env replaying (obs, reward, done, info) steps; its reset returns ``first``."""
+
+    def __init__(self, first: np.ndarray, steps: list[tuple[np.ndarray, float, bool, dict]]) -> None:
+        super().__init__(1, spaces.Box(-np.inf, np.inf, (SIZE,)), spaces.Box(-1, 1, (2,)))
+        self.first, self.steps, self.t = first, steps, 0
+
+    def reset(self):
+        return self.first[None]
+
+    def step_async(self, actions) -> None:
+        pass
+
+    def step_wait(self):
+        obs, reward, done, info = self.steps[self.t]
+        self.t += 1
+        return obs[None], np.array([reward], dtype=np.float32), np.array([done]), [info]
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name, indices=None):
+        return [None]
+
+    def set_attr(self, attr_name, value, indices=None) -> None:
+        pass
+
+    def env_method(self, method_name, *args, indices=None, **kwargs):
+        return [None]
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False]
+
+
+def test_shaping_hand_computed_on_termination_truncation_and_reset() -> None:
+    w, sigma, gamma = 2.0, 1.0, 0.9
+    phi = lambda d: math.exp(-d / sigma)  # noqa: E731
+    s0, s1, s2 = _obs(3.0, 0.0, True), _obs(1.0, 0.0, True), _obs(0.4, 0.0, True)
+    next_first = _obs(5.0, 0.0, False)  # a new episode starts at a non-final waypoint
+    truncated_last = _obs(2.0, 0.0, True)
+    steps = [
+        (s1, 0.5, False, {}),
+        (next_first, 1.0, True, {"terminal_observation": s2}),  # success: Phi(s') = 0
+        (s0, 0.0, False, {}),  # the waypoint switched to the final one
+        (next_first, 0.0, True, {"terminal_observation": truncated_last, "TimeLimit.truncated": True}),
+    ]
+    venv = ApproachShaping(ScriptedVecEnv(s0, steps), ApproachShapingConfig(weight=w, scale=sigma), gamma)
+    venv.reset()
+    got = [float(venv.step(np.zeros((1, 2)))[1][0]) for _ in steps]
+    want = [
+        0.5 + w * (gamma * phi(1.0) - phi(3.0)),
+        1.0 + w * (0.0 - phi(1.0)),
+        0.0 + w * (gamma * phi(3.0) - 0.0),
+        0.0 + w * (gamma * phi(2.0) - phi(3.0)),
+    ]
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+
+
+def test_discounted_shaping_telescopes_over_an_mca_episode() -> None:
+    """Sum_t gamma^t F_t = w (gamma^T Phi(s_T) - Phi(s_0)) = -w Phi(s_0) for an episode that succeeds."""
+    w, sigma, gamma = 3.0, 1.0, 0.95
+    raw = DummyVecEnv([lambda: gym.make("MCAWaypoint-v0", observation_format="flat", seed_set="validation")])
+    raw.seed(7)
+    shaped = DummyVecEnv([lambda: gym.make("MCAWaypoint-v0", observation_format="flat", seed_set="validation")])
+    shaped.seed(7)
+    shaped = ApproachShaping(shaped, ApproachShapingConfig(weight=w, scale=sigma), gamma)
+    policy = MCAPolicy.from_env(raw.envs[0])
+    obs, obs_s = raw.reset(), shaped.reset()
+    phi0 = float(approach_potential(obs_s, sigma)[0])
+    total, biggest, t = 0.0, 0.0, 0
+    while True:
+        action, _ = policy.predict(obs[0], deterministic=True)
+        obs, r, done, info = raw.step(action[None])
+        obs_s, r_s, _, _ = shaped.step(action[None])
+        f = float(r_s[0]) - float(r[0])
+        total += gamma**t * f
+        biggest = max(biggest, abs(f))
+        t += 1
+        if done[0]:
+            break
+    assert info[0]["is_success"]
+    assert biggest > 0.05  # the shaping acted on the final leg
+    assert total == pytest.approx(-w * phi0, abs=1e-4)
+
+
+@pytest.mark.parametrize(
+    "value, field",
+    [({"weight": -1.0}, "approach_shaping.weight"), ({"scale": 0.0}, "approach_shaping.scale"), ({"sigma": 1.0}, "sigma"), (3.0, "approach_shaping")],
+)
+def test_bad_shaping_config_names_the_field(value, field) -> None:
+    with pytest.raises(ValueError, match=field):
+        ApproachShapingConfig.from_mapping(value)
+    with pytest.raises(cfg.ConfigError, match=field):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "approach_shaping": value}, "test")
+
+
+def test_hyperparameters_accept_the_shaping_block() -> None:
+    cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "approach_shaping": {"weight": 5.0, "scale": 1.0}}, "test")
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+@pytest.mark.parametrize("vec", ["dummy", "native"])
+def test_training_with_shaping_wraps_the_train_env_only(tmp_path, monkeypatch, vec) -> None:
+    from baselines.rl import train as rl_train
+
+    seen: list[tuple[float, float]] = []
+    original = ApproachShaping.__init__
+
+    def spy(self, venv, config, gamma):
+        seen.append((config.weight, gamma))
+        original(self, venv, config, gamma)
+
+    monkeypatch.setattr(ApproachShaping, "__init__", spy)
+    argv = [
+        "--env", "MCAWaypoint-v0", "--algo", "ppo", "--seed", "3", "--timesteps", "128", "--n-envs", "2",
+        "--vec", vec, "--out", str(tmp_path), "--eval-freq", "128", "--n-eval-episodes", "1", "--verbose", "0",
+        "--no-progress-bar", "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]",
+        "gamma=0.98", "approach_shaping={weight: 4.0, scale: 1.0}",
+    ]  # fmt: skip
+    assert rl_train.main(argv) == 0
+    assert seen == [(4.0, 0.98), (0.0, 0.98)]  # the training env; the evaluation env has the wrapper at weight 0
