@@ -188,6 +188,23 @@ class Disturbances:
         return self
 
 
+NOISY_WAYPOINT = Disturbances(
+    lidar_noise_std=0.05,
+    lidar_dropout=0.02,
+    map_noise_std=0.1,
+    map_angle_noise_std=0.05,
+    pose_noise_std=0.05,
+    heading_noise_std=0.02,
+    action_noise_std=0.05,
+    actuator_delay_steps=1,
+    wheelbase_scale=1.1,
+)
+"""The default noisy level of ``MCAWaypointNoisy-v0`` (README, "Disturbances")."""
+NOISY_FORMATION = dataclasses.replace(NOISY_WAYPOINT, leader_state_delay_steps=2, leader_state_loss=0.1)
+"""The default noisy level of ``formation_noisy_v0``: the waypoint level plus a leader link
+0.2 s late that loses 10% of its messages."""
+
+
 def load_disturbances(spec: Any) -> Disturbances:
     """A :class:`Disturbances` from None (all off), an instance, a dict or a YAML file path.
 

@@ -37,7 +37,8 @@ Arguments
     ``vehicle``, ``sensors``, ``reward_weights``, ``safety_margin``, ``n_substeps``,
     ``scenario`` (one fixed layout for every episode), ``autoreset_mode``, ``layout_pool``,
     ``layout_cache_size``, ``backend`` (``"numpy"``, the default, or ``"numba"``: the compiled
-    loops of :mod:`mca_gym.batched.numba_kernels`, same results), ``render_mode`` (None only).
+    loops of :mod:`mca_gym.batched.numba_kernels`, same results), ``render_mode`` (None only),
+    ``disturbances`` (all off only: a non-default value raises ValueError; the pymunk env has them).
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ from mca_gym.batched.observe import observe
 from mca_gym.batched.reward import TERMS, reward_terms, weighted_sum
 from mca_gym.batched.state import BatchState, ObstacleGeometry
 from mca_gym.config import RewardWeights, SensorConfig, waypoint_env_settings
+from mca_gym.disturbances import load_disturbances
 from mca_gym.envs.waypoint import CONTROL_PERIOD
 from mca_gym.scenarios.generator import SUITES
 from mca_gym.tasks.observation import ObservationLayout
@@ -93,7 +95,13 @@ class MCAWaypointVectorEnv(VectorEnv):
         layout_cache_size: int = 4096,
         backend: str = "numpy",
         render_mode: str | None = None,
+        disturbances: Any = None,
     ) -> None:
+        if load_disturbances(disturbances).active:
+            raise ValueError(
+                "disturbances are not supported by the native vector env; use vectorization_mode='sync' "
+                "(a SyncVectorEnv of pymunk envs, which take disturbances=)"
+            )
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         settings = waypoint_env_settings(
@@ -345,10 +353,14 @@ class MCAWaypointVectorEnv(VectorEnv):
                 self.vehicle_params.radius, CLEARANCE_CAP, contacts.EVOLUTE_ITERATIONS, self._starts,
                 self._obs_low, self._obs_high, obs, clearance,
             )  # fmt: skip
-            return clearance, obs
-        geo = ObstacleGeometry(self.state, rows)
-        clearance = contacts.clearance(self.state, self.vehicle_params.radius, geo)
-        obs = observe(self.state, geo, self.observation_layout, self.relative_angles, self._obs_low, self._obs_high)
+        else:
+            geo = ObstacleGeometry(self.state, rows)
+            clearance = contacts.clearance(self.state, self.vehicle_params.radius, geo)
+            obs = observe(self.state, geo, self.observation_layout, self.relative_angles, self._obs_low, self._obs_high)
+        if not self.sensor_config.map:  # map off: zero obstacle rows and mask, the lidar stays
+            sl = self.observation_layout.slices
+            obs[:, sl["obstacles"]] = 0.0
+            obs[:, sl["obstacle_mask"]] = 0.0
         return clearance, obs
 
     def _base_info(self, rows, clearance: np.ndarray) -> dict[str, np.ndarray]:

@@ -39,7 +39,10 @@ Arguments
     (:class:`VehicleParams` or dict), ``sensors`` (:class:`SensorConfig` or dict),
     ``reward_weights`` (:class:`RewardWeights` or dict), ``safety_margin`` (m), ``n_substeps``,
     ``render_mode``, ``render_config`` (:class:`mca_gym.envs.rendering.RenderConfig` or dict: picture
-    size, and a camera that frames the layout or follows the vehicle).
+    size, and a camera that frames the layout or follows the vehicle), ``disturbances``
+    (:class:`mca_gym.disturbances.Disturbances`, a dict or a YAML file path: sensing noise,
+    actuation errors and model mismatch, all off by default; drawn from their own generator,
+    seeded by ``reset(seed=...)``; the policy-facing ``vehicle_params`` stay nominal).
 
 Version History
     v0: initial release.
@@ -55,6 +58,7 @@ import numpy as np
 from gymnasium import spaces
 
 from mca_gym.config import RewardWeights, SensorConfig, from_mapping, waypoint_env_settings, waypoint_reward_terms
+from mca_gym.disturbances import DisturbanceModel, Disturbances, load_disturbances
 from mca_gym.scenarios.generator import SUITES, generate_scenario
 from mca_gym.tasks.observation import ObservationLayout, fill_waypoint_observation
 from mca_gym.envs.rendering import RenderConfig, RenderingMixin
@@ -89,6 +93,7 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         n_substeps: int = 2,
         render_mode: str | None = None,
         render_config: RenderConfig | Mapping[str, Any] | None = None,
+        disturbances: Disturbances | Mapping[str, Any] | str | None = None,
     ) -> None:
         settings = waypoint_env_settings(
             difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps
@@ -102,6 +107,8 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         self.control_period = CONTROL_PERIOD
         self.render_mode = render_mode
         self.render_config = from_mapping(RenderConfig, render_config, "render_config")
+        self.disturbances = load_disturbances(disturbances).check_for("waypoint")
+        self._disturbance = DisturbanceModel(self.disturbances, self.vehicle_params) if self.disturbances.active else None
         self._fixed_scenario = (
             None if scenario is None else load_scenario(scenario, self.vehicle_params.radius, self.vehicle_params.v_max)
         )
@@ -141,9 +148,10 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
             layout_seed = suite[int(self.np_random.integers(len(suite)))]
             scenario = generate_scenario(layout_seed, self.difficulty, self.vehicle_params)
         self.scenario = scenario
-        self.world = World(
-            scenario.obstacles, scenario.walls, [scenario.start], self.vehicle_params, CONTROL_PERIOD, self.n_substeps
-        )
+        params = self.vehicle_params
+        if self._disturbance is not None:  # the true vehicle; policies keep the nominal vehicle_params
+            params = self._disturbance.reset(seed, self.np_random_seed, 1, len(scenario.obstacles))
+        self.world = World(scenario.obstacles, scenario.walls, [scenario.start], params, CONTROL_PERIOD, self.n_substeps)
         self.task = WaypointTask(scenario.start[:2], np.array(scenario.waypoints), scenario.e_dis, scenario.e_angle)
         self._elapsed_steps = 0
         self._max_steps = int(math.ceil(scenario.time_limit / CONTROL_PERIOD - 1e-9))
@@ -165,7 +173,8 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         v_before, gamma_before = state.v, state.gamma
         tx, ty = task.target()[:2]
         d_before = math.hypot(tx - state.x, ty - state.y)  # d of task.errors, without its heading terms
-        world.step([action_to_command(float(a[0]), float(a[1]), p)])
+        command = action_to_command(float(a[0]), float(a[1]), p)
+        world.step([command] if self._disturbance is None else self._disturbance.actuate([command]))
         self._elapsed_steps += 1
         d_after = math.hypot(task.target()[0] - state.x, task.target()[1] - state.y)
         event = task.update(state.x, state.y, state.theta)
@@ -218,9 +227,14 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
     # ------------------------------------------------------------ observation
     def _observe(self):
         flat = np.zeros(self.observation_layout.size, dtype=np.float32)
+        noise = self._disturbance
         self.last_lidar = fill_waypoint_observation(
-            flat, self._slices, self.world, self.task, self.lidar, self.sensor_config.n_obstacles
+            flat, self._slices, self.world, self.task, self.lidar, self.sensor_config.n_obstacles,
+            None if noise is None else noise.obstacle_map(self.world),
         )
+        if noise is not None:
+            noise.perturb(flat, self._slices, self.sensor_config.max_range)
+            self.last_lidar = flat[self._slices["lidar"]].astype(np.float64)
         flat.clip(self._obs_low, self._obs_high, out=flat)
         if self.observation_format == "flat":
             return flat

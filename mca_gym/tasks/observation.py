@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 import math
-from typing import TYPE_CHECKING, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 from gymnasium import spaces
@@ -170,11 +170,14 @@ def fill_obstacles(
 
 
 def fill_waypoint_observation(
-    flat: np.ndarray, sl: dict[str, slice], world: "World", task: "WaypointTask", lidar: "Lidar", k: int
+    flat: np.ndarray, sl: dict[str, slice], world: "World", task: "WaypointTask", lidar: "Lidar", k: int,
+    obstacle_map: Any = None,
 ) -> np.ndarray:
     """Fill ``flat`` (zeros, MCAWaypoint's :class:`ObservationLayout`) for vehicle 0; return its lidar scan.
 
     One pass of geometry (:func:`mca_gym.simulator.sensors.obstacle_offsets`) serves the obstacle rows and the lidar.
+    ``obstacle_map`` (e.g. :class:`mca_gym.disturbances.ObstacleMap`), when given, is what the map
+    sensor reports instead of the world's ellipses; the lidar still sees the world.
     """
     s = world.vehicles[0]
     c, sn = math.cos(s.theta), math.sin(s.theta)
@@ -187,7 +190,10 @@ def fill_waypoint_observation(
     head.append(1.0 if task.is_final else 0.0)
     flat[: sl["is_final"].stop] = head
     rel_o, score = obstacle_offsets(world, s.x, s.y)
-    fill_obstacles(flat, sl, world, s.x, s.y, c, sn, s.theta, k, rel_o, score)
+    if obstacle_map is None:
+        fill_obstacles(flat, sl, world, s.x, s.y, c, sn, s.theta, k, rel_o, score)
+    else:
+        fill_obstacles(flat, sl, obstacle_map, s.x, s.y, c, sn, s.theta, k)
     scan = lidar.scan_from(world, 0, rel_o, score)
     flat[sl["lidar"]] = scan
     return scan
