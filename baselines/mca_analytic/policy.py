@@ -51,13 +51,30 @@ class MCAPolicy:
         self._flat_slices = tuple((sl[name].start, sl[name].stop) for name in _KEYS)
 
     @classmethod
-    def from_env(cls, env: Any, config: MCAConfig | None = None, use_velocities: bool = True) -> "MCAPolicy":
-        """Build from an MCAWaypoint env (wrapped or not): its vehicle parameters and observation layout."""
+    def from_env(
+        cls, env: Any, config: MCAConfig | None = None, use_velocities: bool = True, mode: str = "reactive"
+    ) -> "MCAPolicy":
+        """Build from an MCAWaypoint env (wrapped or not): its vehicle parameters and observation layout.
+
+        mode "reactive" (the default) is the MCA of Fig. 10 (this class); "cognitive" plans a
+        global path and follows it (:class:`~baselines.mca_analytic.cognitive.CognitiveMCAPolicy`).
+        """
+        if mode == "cognitive":
+            from baselines.mca_analytic.cognitive import CognitiveMCAPolicy
+
+            return CognitiveMCAPolicy.from_env(env, config, use_velocities)
+        if mode != "reactive":
+            raise ValueError(f"MCAPolicy.from_env mode must be 'reactive' or 'cognitive', got {mode!r}")
         base = env.unwrapped
         for attr in ("observation_layout", "vehicle_params", "control_period"):
             if not hasattr(base, attr):
                 raise ValueError(f"MCAPolicy.from_env needs an MCAWaypoint environment; {type(base).__name__} has no {attr}")
         cfg = config or MCAConfig(control_period=base.control_period)
+        sensors = getattr(base, "sensor_config", None)
+        if cls is MCAPolicy and sensors is not None and not sensors.map:  # no map: obstacles from the lidar
+            from baselines.mca_analytic.perception import LidarMCAPolicy
+
+            return LidarMCAPolicy(base.observation_layout, base.vehicle_params, cfg, use_velocities)
         return cls(base.observation_layout, base.vehicle_params, cfg, use_velocities)
 
     def _act_lists(self, ego: list, waypoint: list, obstacles: list, mask: list) -> tuple[float, float]:

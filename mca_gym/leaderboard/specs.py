@@ -1,10 +1,14 @@
 """Policy specs: the strings that name a policy on the command line and in entries.
 
-Four forms:
+Five forms:
 
 ``mca``
     The analytic reference of the env (the paper's multi-controller architecture), an alias
     for the import path the env's runner names, e.g. ``baselines.mca_analytic:MCAPolicy``.
+``mca-cognitive``
+    The cognitive MCA of MCAWaypoint (a global plan followed in a Frenet frame), an alias for
+    its factory ``baselines.mca_analytic.cognitive:mca_cognitive``; see :data:`ALIASES`. It is
+    not the reference.
 ``classical:NAME``
     A classical controller of :mod:`baselines.classical` (``dwa``, ``apf``, ``pure_pursuit``),
     an alias for its factory, e.g. ``baselines.classical:dwa``; see :data:`CLASSICAL`.
@@ -51,6 +55,9 @@ _SB3_MODULES = ("stable_baselines3", "sb3_contrib")
 #: The ``classical:NAME`` specs and the factories they stand for.
 CLASSICAL = {name: f"baselines.classical:{name}" for name in ("dwa", "apf", "pure_pursuit")}
 
+#: Other named policies (the spec is also the entry's default name) and the factories they stand for.
+ALIASES = {"mca-cognitive": "baselines.mca_analytic.cognitive:mca_cognitive"}
+
 
 @dataclass(frozen=True)
 class PolicySpec:
@@ -89,6 +96,8 @@ def parse_spec(text: str, reference: str, root: str | os.PathLike[str] | None = 
     text = text.strip()
     if text == "mca":
         return PolicySpec("mca", "mca", reference)
+    if text in ALIASES:
+        return PolicySpec(text, "factory", ALIASES[text])
     if text.startswith("classical:"):
         name = text.partition(":")[2]
         if name not in CLASSICAL:
@@ -109,7 +118,7 @@ def parse_spec(text: str, reference: str, root: str | os.PathLike[str] | None = 
     if _IMPORT_RE.match(text):
         return PolicySpec(text, "factory", text)
     raise LeaderboardError(
-        f"unknown policy spec {text!r}: expected 'mca', 'classical:NAME', 'sb3:ALGO:PATH.zip' or 'module:factory'"
+        f"unknown policy spec {text!r}: expected 'mca', 'mca-cognitive', 'classical:NAME', 'sb3:ALGO:PATH.zip' or 'module:factory'"
     )
 
 
