@@ -362,7 +362,9 @@ def validate(act: Callable[[np.ndarray], np.ndarray], env_id: str, layouts: Sequ
     """Play one episode per validation layout (all in step).
 
     Returns the success, collision and timeout rates, the mean over episodes of the RMS steering
-    rate (the leaderboard's ``steering_rate_rms_rad_s``) and the env steps played.
+    rate (the leaderboard's ``steering_rate_rms_rad_s``), the env steps played, and the
+    per-episode outcomes (``episode_success``, ``episode_collision``,
+    ``episode_steering_rate_rms_rad_s``, in layout order) for CIs over seeds and layouts.
     """
     import gymnasium as gym
 
@@ -401,6 +403,9 @@ def validate(act: Callable[[np.ndarray], np.ndarray], env_id: str, layouts: Sequ
         "timeout_rate": sum(not (s or c) for s, c in zip(success, collision)) / n,
         "steering_rate_rms_rad_s": float(np.mean(rates)),
         "env_steps": steps,
+        "episode_success": success,
+        "episode_collision": collision,
+        "episode_steering_rate_rms_rad_s": [float(r) for r in rates],
     }
 
 
@@ -504,7 +509,7 @@ def _save_round(run_dir: Path, model, got: Collection, k: int, history: Sequence
         write_json(run_dir / "best" / "best.json", {
             "round": k,
             "criterion": "validation success rate, then fewest collisions, then the later round",
-            "validation": best["validation"],
+            "validation": {k: v for k, v in best["validation"].items() if not k.startswith("episode_")},
             "cumulative_env_steps": best["cumulative_env_steps"],
             "cumulative_expert_queries": best["cumulative_expert_queries"],
             "wall_time_s": best["wall_time_s"],

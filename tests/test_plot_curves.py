@@ -1,0 +1,64 @@
+"""Tests of baselines/rl/plot_curves.py: the per-round mean and CI over seeds x layouts, grouping, the figure."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from baselines.rl import plot_curves as pc  # noqa: E402
+
+
+def _record(seed, method="dagger", layouts=(7, 8), rounds=((1, 0), (1, 1)), rates=((0.2, 0.4), (0.3, 0.3))):
+    history = []
+    for k, (succ, steer) in enumerate(zip(rounds, rates)):
+        history.append({
+            "round": k,
+            "cumulative_env_steps": 100 * (k + 1) + seed,
+            "wall_time_s": 10.0 * (k + 1),
+            "validation": {
+                "episode_success": [bool(s) for s in succ],
+                "episode_collision": [not s for s in succ],
+                "episode_steering_rate_rms_rad_s": list(steer),
+            },
+        })
+    return {"env_id": "MCAWaypoint-v0", "method": method, "seed": seed, "eval_layouts": list(layouts), "round_history": history}
+
+
+def test_method_curve_is_the_mean_over_seeds_and_layouts_with_a_ci_around_it():
+    a = _record(1, rounds=((1, 0), (1, 1)))
+    b = _record(2, rounds=((1, 1), (0, 1)))
+    c = pc.method_curve("dagger", [a, b], reps=500)
+    np.testing.assert_allclose(c.y["episode_success"], [0.75, 0.75])
+    np.testing.assert_allclose(c.y["episode_collision"], [0.25, 0.25])
+    np.testing.assert_allclose(c.y["episode_steering_rate_rms_rad_s"], [0.3, 0.3])
+    np.testing.assert_allclose(c.x["cumulative_env_steps"], [101.5, 201.5])
+    np.testing.assert_allclose(c.x["wall_time_s"], [10.0, 20.0])
+    assert np.all(c.low["episode_success"] <= c.y["episode_success"]) and np.all(c.y["episode_success"] <= c.high["episode_success"])
+    assert c.low["episode_success"][0] >= 0.5 and c.high["episode_success"][0] <= 1.0
+    assert c.low["episode_success"][0] < c.high["episode_success"][0]
+    assert c.seeds == [1, 2]
+
+
+def test_runs_on_different_layouts_cannot_share_a_curve():
+    with pytest.raises(ValueError, match="different layouts"):
+        pc.method_curve("dagger", [_record(1), _record(2, layouts=(7, 9))])
+
+
+def test_find_runs_groups_by_method_and_names_runs_without_history(tmp_path):
+    for name, record in {
+        "MCAWaypoint-v0__dagger__s1": _record(1),
+        "MCAWaypoint-v0__bc__s1": _record(1, method="bc", rounds=((1, 0),), rates=((0.1, 0.1),)),
+        "MCAWaypoint-v0__ppo__s1": {"env_id": "MCAWaypoint-v0", "algorithm": "ppo", "seed": 1},
+    }.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "training.json").write_text(json.dumps(record))
+    grouped, without = pc.find_runs(tmp_path, "MCAWaypoint-v0")
+    assert sorted(grouped) == ["bc", "dagger"] and without == ["MCAWaypoint-v0__ppo__s1"]
+    curves = [pc.method_curve(m, grouped[m], reps=200) for m in sorted(grouped)]
+    out = tmp_path / "curves.png"
+    pc.plot(curves, out, "MCAWaypoint-v0", {"episode_success": 1.0, "episode_collision": 0.0, "episode_steering_rate_rms_rad_s": 0.2}, without)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
