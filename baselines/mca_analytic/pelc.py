@@ -62,35 +62,60 @@ Ellipse = Sequence[float]
 """An ellipse as the obstacle rows of the project: (h, k, a, b, Omega), centre, semi-axes, angle."""
 
 
-def _foot_first_quadrant(lx: float, ly: float, a: float, b: float) -> tuple[float, float, bool]:
-    """Nearest border point (qx, qy) of the ellipse x^2/a^2 + y^2/b^2 = 1 (a >= b) to the point
-    (lx, ly) with lx, ly >= 0, and whether the point is inside (Eberly 2013)."""
-    inside = (lx / a) ** 2 + (ly / b) ** 2 < 1.0
-    if ly > 0.0:
-        if lx > 0.0:
-            r0 = (a / b) ** 2
-            z0, z1 = lx / a, ly / b
+def prepare_ellipse(ellipse: Ellipse) -> tuple:
+    """The ellipse (h, k, a, b, Omega) with what every distance query needs computed once:
+    (h, k, cos Omega, sin Omega, major, minor, swapped, (major / minor)^2, sqrt(a b),
+    (major^2 - minor^2) / major); ``swapped`` when b > a (the major axis along the ellipse's y)."""
+    h, k, a, b, om = (float(v) for v in ellipse[:5])
+    swap = a < b
+    big, small = (b, a) if swap else (a, b)
+    return (h, k, math.cos(om), math.sin(om), big, small, swap, (big / small) ** 2, math.sqrt(a * b),
+            (big * big - small * small) / big)
+
+
+def prepared_signed_distance(x: float, y: float, prep: tuple) -> tuple[float, float, float]:
+    """:func:`ellipse_signed_distance` for an ellipse made by :func:`prepare_ellipse`."""
+    h, k, c, s, a, b, swap, r0, _, evolute = prep
+    dx, dy = x - h, y - k
+    lx, ly = c * dx + s * dy, c * dy - s * dx
+    if swap:
+        lx, ly = ly, lx
+    ax, ay = abs(lx), abs(ly)
+    inside = (ax / a) ** 2 + (ay / b) ** 2 < 1.0
+    # nearest border point (qx, qy) in the first quadrant, major axis along x (Eberly 2013)
+    if ay > 0.0:
+        if ax > 0.0:
+            z0, z1 = ax / a, ay / b
             n0 = r0 * z0
             # g(t) = (n0 / (t + r0))^2 + (z1 / (t + 1))^2 - 1 is convex and decreasing on t > -1;
             # at this start g >= 0, so Newton's iterates rise monotonically to the root
-            t = max(z1 - 1.0, n0 - r0)
+            t = z1 - 1.0 if z1 - 1.0 > n0 - r0 else n0 - r0
             for _ in range(_NEWTON_MAX):
-                u, w = n0 / (t + r0), z1 / (t + 1.0)
-                g = u * u + w * w - 1.0
-                dg = -2.0 * (u * u / (t + r0) + w * w / (t + 1.0))
+                tr, t1 = t + r0, t + 1.0
+                u, w = n0 / tr, z1 / t1
+                uu, ww = u * u, w * w
+                dg = uu / tr + ww / t1
                 if dg == 0.0:
                     break
-                step = g / dg
-                t -= step
-                if abs(step) <= _NEWTON_TOL * (1.0 + abs(t)):
+                step = 0.5 * (uu + ww - 1.0) / dg  # g / -g'
+                t += step
+                if step <= _NEWTON_TOL * (1.0 + abs(t)):
                     break
-            return r0 * lx / (t + r0), ly / (t + 1.0), inside
-        return 0.0, b, inside  # on the minor axis: the co-vertex (a >= b)
-    # on the major axis
-    if a > b and lx < (a * a - b * b) / a:  # inside, between the centres of curvature
-        xde = a * lx / (a * a - b * b)
-        return a * xde, b * math.sqrt(max(1.0 - xde * xde, 0.0)), True
-    return a, 0.0, inside
+            qx, qy = r0 * ax / (t + r0), ay / (t + 1.0)
+        else:
+            qx, qy = 0.0, b  # on the minor axis: the co-vertex
+    elif ax < evolute:  # on the major axis inside, between the centres of curvature
+        xde = ax / evolute
+        qx, qy = a * xde, b * math.sqrt(max(1.0 - xde * xde, 0.0))
+    else:
+        qx, qy = a, 0.0
+    nx, ny = qx / (a * a), qy / (b * b)
+    norm = math.hypot(nx, ny)
+    nx, ny = (nx / norm if lx >= 0.0 else -nx / norm), (ny / norm if ly >= 0.0 else -ny / norm)
+    dist = math.hypot(ax - qx, ay - qy)
+    if swap:
+        nx, ny = ny, nx
+    return (-dist if inside else dist), c * nx - s * ny, s * nx + c * ny
 
 
 def ellipse_signed_distance(x: float, y: float, ellipse: Ellipse) -> tuple[float, float, float]:
@@ -101,24 +126,7 @@ def ellipse_signed_distance(x: float, y: float, ellipse: Ellipse) -> tuple[float
     docstring). On the major axis inside, between the centres of curvature, two border points
     are nearest: the one on the side y >= 0 of the ellipse's frame is taken.
     """
-    h, k, a, b, om = (float(v) for v in ellipse[:5])
-    c, s = math.cos(om), math.sin(om)
-    dx, dy = float(x) - h, float(y) - k
-    lx, ly = c * dx + s * dy, -s * dx + c * dy
-    sx, sy = (1.0 if lx >= 0.0 else -1.0), (1.0 if ly >= 0.0 else -1.0)
-    ax, ay = abs(lx), abs(ly)
-    swap = a < b
-    if swap:  # the major axis along the first coordinate
-        a, b, ax, ay = b, a, ay, ax
-    qx, qy, inside = _foot_first_quadrant(ax, ay, a, b)
-    nx, ny = qx / (a * a), qy / (b * b)
-    norm = math.hypot(nx, ny)
-    nx, ny = nx / norm, ny / norm
-    dist = math.hypot(ax - qx, ay - qy)
-    if swap:
-        nx, ny = ny, nx
-    nx, ny = sx * nx, sy * ny
-    return (-dist if inside else dist), c * nx - s * ny, s * nx + c * ny
+    return prepared_signed_distance(float(x), float(y), prepare_ellipse(ellipse))
 
 
 def _check(offset: float, r: int, mu: float) -> None:
@@ -130,10 +138,10 @@ def _check(offset: float, r: int, mu: float) -> None:
         raise ValueError(f"PELC convergence mu must be positive and finite, got {mu!r}")
 
 
-def _parts(x: float, y: float, ellipse: Ellipse, offset: float, mu: float) -> tuple[float, float, float, float, float]:
+def _parts(x: float, y: float, prep: tuple, offset: float, mu: float) -> tuple[float, float, float, float, float]:
     """(d + s, 1 / R^2, mu (1 - Phi), n_x, n_y) of the module docstring at (x, y)."""
-    d, nx, ny = ellipse_signed_distance(x, y, ellipse)
-    scale = math.sqrt(float(ellipse[2]) * float(ellipse[3]))
+    d, nx, ny = prepared_signed_distance(x, y, prep)
+    scale = prep[8]
     radius = offset + scale
     rho = d + scale
     return rho, 1.0 / (radius * radius), mu * (1.0 - (rho / radius) ** 2), nx, ny
@@ -144,14 +152,14 @@ def pelc_field(x: float, y: float, ellipse: Ellipse, offset: float, r: int, mu: 
     distance ``offset`` outside the ellipse (h, k, a, b, Omega), turning clockwise for r = +1 and
     counter-clockwise for r = -1, converging as mu (module docstring; eq. 1-2 for a circle)."""
     _check(offset, r, mu)
-    rho, inv_r2, pull, nx, ny = _parts(x, y, ellipse, offset, mu)
+    rho, inv_r2, pull, nx, ny = _parts(float(x), float(y), prepare_ellipse(ellipse), offset, mu)
     return rho * (r * inv_r2 * ny + pull * nx), rho * (-r * inv_r2 * nx + pull * ny)
 
 
-def _unit(x: float, y: float, ellipse: Ellipse, offset: float, r: int, mu: float) -> tuple[float, float]:
+def _unit(x: float, y: float, prep: tuple, offset: float, r: int, mu: float) -> tuple[float, float]:
     """Unit direction of :func:`pelc_field` (defined everywhere: the bracket of the module
     docstring never vanishes, its two parts being orthogonal and the rotation part nonzero)."""
-    _, inv_r2, pull, nx, ny = _parts(x, y, ellipse, offset, mu)
+    _, inv_r2, pull, nx, ny = _parts(x, y, prep, offset, mu)
     fx, fy = r * inv_r2 * ny + pull * nx, -r * inv_r2 * nx + pull * ny
     n = math.hypot(fx, fy)
     return fx / n, fy / n
@@ -160,7 +168,7 @@ def _unit(x: float, y: float, ellipse: Ellipse, offset: float, r: int, mu: float
 def pelc_direction(x: float, y: float, ellipse: Ellipse, offset: float, r: int, mu: float) -> float:
     """Heading (rad) of the PELC field at (x, y): the desired heading of heading-only control."""
     _check(offset, r, mu)
-    ux, uy = _unit(x, y, ellipse, offset, r, mu)
+    ux, uy = _unit(float(x), float(y), prepare_ellipse(ellipse), offset, r, mu)
     return math.atan2(uy, ux)
 
 
@@ -184,23 +192,24 @@ def pelc_setpoint(
     of arc without leaving the circle, the point reached is returned.
     """
     _check(offset, r, mu)
+    prep = prepare_ellipse(ellipse)
     vx, vy = float(vehicle_xy[0]), float(vehicle_xy[1])
-    k1x, k1y = _unit(vx, vy, ellipse, offset, r, mu)
+    k1x, k1y = _unit(vx, vy, prep, offset, r, mu)
     if R_S <= 0.0:
         return vx, vy, math.atan2(k1y, k1x)
-    h = min(R_S, float(ellipse[2]), float(ellipse[3])) / steps_per_radius
+    h = min(R_S, prep[5]) / steps_per_radius
     hh, h6, r2 = 0.5 * h, h / 6.0, R_S * R_S
     x, y = vx, vy
     for _ in range(int(math.ceil(max_arc_factor * R_S / h))):
-        k2x, k2y = _unit(x + hh * k1x, y + hh * k1y, ellipse, offset, r, mu)
-        k3x, k3y = _unit(x + hh * k2x, y + hh * k2y, ellipse, offset, r, mu)
-        k4x, k4y = _unit(x + h * k3x, y + h * k3y, ellipse, offset, r, mu)
+        k2x, k2y = _unit(x + hh * k1x, y + hh * k1y, prep, offset, r, mu)
+        k3x, k3y = _unit(x + hh * k2x, y + hh * k2y, prep, offset, r, mu)
+        k4x, k4y = _unit(x + h * k3x, y + h * k3y, prep, offset, r, mu)
         nx = x + h6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
         ny = y + h6 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-        m1x, m1y = _unit(nx, ny, ellipse, offset, r, mu)
+        m1x, m1y = _unit(nx, ny, prep, offset, r, mu)
         if (nx - vx) ** 2 + (ny - vy) ** 2 >= r2:
             ex, ey = _hermite_exit(x - vx, y - vy, nx - x, ny - y, h * k1x, h * k1y, h * m1x, h * m1y, r2)
-            ux, uy = _unit(vx + ex, vy + ey, ellipse, offset, r, mu)
+            ux, uy = _unit(vx + ex, vy + ey, prep, offset, r, mu)
             return vx + ex, vy + ey, math.atan2(uy, ux)
         x, y, k1x, k1y = nx, ny, m1x, m1y
     return x, y, math.atan2(k1y, k1x)
