@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Re-make constraints.txt: resolve `.[dev,video,ray]` afresh in a throwaway venv and pin every package.
+# Re-make constraints.txt: resolve `.[dev,video,ray,tune]` afresh in a throwaway venv and pin every package.
 #
 # scripts/setup.sh installs with `pip install -c constraints.txt`, so every fresh setup gets these
 # exact versions (and a leaderboard entry records them); a constraint only applies to a package
@@ -15,10 +15,10 @@ python_bin=${PYTHON:-python3}
 torch_spec=${MCA_TORCH_SPEC:-torch==2.13.0}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-echo "[lock] resolving .[dev,video,ray] in a fresh venv (torch: $torch_spec)"
+echo "[lock] resolving .[dev,video,ray,tune] in a fresh venv (torch: $torch_spec)"
 "$python_bin" -m venv "$tmp/venv"
 "$tmp/venv/bin/python" -m pip install -qq "$torch_spec"
-"$tmp/venv/bin/python" -m pip install -qq ".[dev,video,ray]"
+"$tmp/venv/bin/python" -m pip install -qq ".[dev,video,ray,tune]"
 {
   echo "# Exact versions for scripts/setup.sh (pip install -c constraints.txt); made by scripts/lock.sh."
   echo "# torch is installed first by setup.sh (MCA_TORCH_SPEC, default torch==2.13.0, CPU build)."

@@ -1,0 +1,42 @@
+"""The Optuna search script (baselines/rl/tune.py) with a tiny budget; needs the ``tune`` extra."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import yaml
+
+optuna = pytest.importorskip("optuna", reason="the tune extra (optuna) is not installed")
+
+from baselines.rl import config as cfg  # noqa: E402
+from baselines.rl import tune  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+TINY = ["n_envs=1", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]"]
+
+
+def test_one_tiny_trial_writes_the_study_the_table_and_a_loadable_yaml(tmp_path) -> None:
+    best = tmp_path / "best.yml"
+    argv = [
+        "--algo", "ppo", "--trials", "1", "--budget", "128", "--eval-every", "64", "--n-eval-episodes", "1",
+        "--vec-env", "dummy", "--study-dir", str(tmp_path / "study"), "--best-out", str(best), "--hyperparams", *TINY,
+    ]  # fmt: skip
+    assert tune.main(argv) == 0
+    rows = list(csv.DictReader(open(tmp_path / "study" / "trials.csv", encoding="utf-8")))
+    assert len(rows) == 1 and rows[0]["state"] == "COMPLETE" and int(rows[0]["env_steps"]) >= 128
+    assert 0.0 <= float(rows[0]["value"]) <= 1.0
+    block = yaml.safe_load(best.read_text(encoding="utf-8"))["MCAWaypoint-v0"]
+    assert set(block) >= {"learning_rate", "gamma", "approach_shaping"}
+    params = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", best)  # usable by train --hyperparams-file
+    assert params["learning_rate"] == block["learning_rate"] and params["n_steps"] == 64  # sampled, then the fixed override
+    assert params["normalize"] == cfg.load_hyperparams("ppo", "MCAWaypoint-v0")["normalize"]  # untouched keys kept
+    # A rerun with the same study folder continues it: one trial is complete, nothing more to run.
+    assert tune.main(argv) == 0
+    assert len(list(csv.DictReader(open(tmp_path / "study" / "trials.csv", encoding="utf-8")))) == 1
+
+
+def test_bad_budget_is_one_clear_error() -> None:
+    with pytest.raises(SystemExit, match="--budget must be a positive integer"):
+        tune.main(["--budget", "0"])
