@@ -89,6 +89,10 @@ class TrainArgs:
     """Torch device (cpu, cuda or auto)."""
     verbose: int = 1
     """SB3 verbosity: 0 silent, 1 log tables."""
+    init_from: str | None = None
+    """Start the policy from a run folder's model.zip and vecnormalize.pkl (e.g. a DAgger learner: dagger-ppo); see baselines.rl.warm_start."""
+    init_log_std: float | None = None
+    """With --init-from: set the policy's log_std to this (e.g. -3.0, std 0.05); default: keep the source's."""
 
 
 def field_help(cls: type) -> dict[str, str]:

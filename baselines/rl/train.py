@@ -76,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
             kwargs["metavar"] = "KEY=VALUE"
         elif f.type in ("int", int, "int | None"):
             kwargs["type"] = int
+        elif f.type in ("float | None",):
+            kwargs["type"] = float
         else:
             kwargs["type"] = str
         parser.add_argument(*flags, **kwargs)
@@ -157,6 +159,12 @@ def _check_args(args: TrainArgs) -> None:
 
     if is_parallel_env(args.env) and args.algo != "ppo":
         raise cfg.ConfigError(f"--env {args.env} is trained with shared-parameter PPO only (--algo ppo), got --algo {args.algo}")
+    if args.init_from is not None:
+        from baselines.rl.warm_start import check_init
+
+        check_init(args.init_from, args.init_log_std)
+    elif args.init_log_std is not None:
+        raise cfg.ConfigError("--init-log-std needs --init-from")
 
 
 def train(args: TrainArgs) -> Path:
@@ -248,6 +256,7 @@ def train(args: TrainArgs) -> Path:
         eval_env = envs_mod.normalize(eval_env, norm, training=False)
 
     # ------------------------------------------------------------------- model
+    warm_started = (record or {}).get("warm_start") if resuming else None
     if resuming:
         model = algo_cls.load(found[0] / "model.zip", env=venv, device=args.device)
         if isinstance(model, OffPolicyAlgorithm) and (found[0] / "replay_buffer.pkl").is_file():
@@ -257,6 +266,10 @@ def train(args: TrainArgs) -> Path:
     else:
         kwargs = cfg.algo_kwargs(params, venv.action_space)
         model = algo_cls(env=venv, seed=args.seed, verbose=args.verbose, device=args.device, **kwargs)
+        if args.init_from is not None:
+            from baselines.rl.warm_start import warm_start
+
+            warm_started = warm_start(model, args.init_from, args.init_log_std)
     done_before = int(model.num_timesteps)
 
     formats = (["stdout"] if args.verbose else []) + ["csv"]
@@ -278,6 +291,7 @@ def train(args: TrainArgs) -> Path:
     }
     base_record = {
         "algorithm": args.algo,
+        "warm_start": warm_started,
         "sb3_class": algo_cls.__name__,
         "env_id": args.env,
         "seed": args.seed,
