@@ -1,7 +1,7 @@
 """The mca_gym leaderboard: score policies on fixed seeded suites next to the analytic reference.
 
 Command line: ``mca-leaderboard`` or ``python -m mca_gym.leaderboard`` with the subcommands
-``evaluate``, ``render``, ``verify`` and ``aggregate`` (:mod:`mca_gym.leaderboard.cli`).
+``evaluate``, ``sweep``, ``render``, ``verify`` and ``aggregate`` (:mod:`mca_gym.leaderboard.cli`).
 
 Modules, one job each:
 
@@ -11,6 +11,10 @@ Modules, one job each:
   (MCAWaypoint ids; the PettingZoo formation env as ``formation_v0``).
 * :mod:`~mca_gym.leaderboard.parallel`: many episodes in worker processes.
 * :mod:`~mca_gym.leaderboard.evaluation`: :func:`evaluate` and :func:`combine_entries`.
+* :mod:`~mca_gym.leaderboard.env_kwargs`: env constructor kwargs played on top of an env id
+  (``--env-kwargs``), stored in the entry and in its default name.
+* :mod:`~mca_gym.leaderboard.sweep`: one entry per level of a disturbance (``sweep``);
+  :mod:`~mca_gym.leaderboard.sweep_report` draws and tabulates them.
 * :mod:`~mca_gym.leaderboard.entry`: the JSON schema and atomic IO.
 * :mod:`~mca_gym.leaderboard.tables`, :mod:`~mca_gym.leaderboard.plots`,
   :mod:`~mca_gym.leaderboard.render`: README tables, composite score and PNGs.

@@ -1,6 +1,6 @@
 """Command line of the leaderboard: ``mca-leaderboard`` / ``python -m mca_gym.leaderboard``.
 
-Subcommands: ``evaluate``, ``render``, ``verify``, ``aggregate`` (see ``--help`` of each).
+Subcommands: ``evaluate``, ``sweep``, ``render``, ``verify``, ``aggregate`` (see ``--help`` of each).
 User errors end with one line on stderr and exit status 2; a ``verify`` that finds a
 difference exits with 1. Ctrl-C exits with 130 and SIGTERM with 143, both after stopping the
 worker processes and writing nothing.
@@ -62,7 +62,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--training-info", default=None, metavar="JSON_FILE",
         help="training details to store: a JSON object (algorithm, total_timesteps, seed, wall_time_s...) or a list, one per run",
     )
+    _add_env_kwargs_flag(ev)
     ev.add_argument("--no-progress", action="store_true", help="no progress bar (it shows only when stderr is a terminal)")
+
+    sw = sub.add_parser("sweep", help="evaluate a policy at every level of a disturbance: one entry per level")
+    sw.add_argument("--env", required=True, help="env id, e.g. MCAWaypoint-v0")
+    sw.add_argument("--policy", required=True, action="append", metavar="SPEC", help="as for evaluate")
+    sw.add_argument(
+        "--disturbance", required=True, metavar="NAME=v1,v2,...",
+        help="the setting and its levels: a disturbance key (lidar_noise_std=0,0.05,0.1) or a dotted path "
+        "into the env kwargs (sensors.max_range=6,10)",
+    )
+    sw.add_argument("--suite", required=True, choices=["validation", "test"], help="seed suite")
+    sw.add_argument("--episodes", type=int, default=None, metavar="N", help="play the first N seeds of the suite (default: all)")
+    sw.add_argument("--workers", type=int, default=None, metavar="W", help="worker processes (default: min(cpu count, 2))")
+    _add_backend_flags(sw)
+    sw.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"leaderboard folder (default: ./{DEFAULT_OUT})")
+    sw.add_argument("--name", default=None, help="base name of the entries (default: derived from the spec); each is NAME@SETTING=LEVEL")
+    sw.add_argument("--force", action="store_true", help="replace entries of other evaluations at the destinations")
+    _add_env_kwargs_flag(sw, "settings common to every level (the swept one is set on top)")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar (it shows only when stderr is a terminal)")
 
     rd = sub.add_parser("render", help="regenerate <DIR>/README.md and <DIR>/plots/")
     rd.add_argument("--out", default="leaderboards", metavar="DIR", help="leaderboard folder (default: ./leaderboards)")
@@ -82,6 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--name", required=True, help="name of the combined entry")
     ag.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"leaderboard folder (default: ./{DEFAULT_OUT})")
     return parser
+
+
+def _add_env_kwargs_flag(parser: argparse.ArgumentParser, what: str | None = None) -> None:
+    parser.add_argument(
+        "--env-kwargs", default=None, metavar="JSON",
+        help=what or "env constructor kwargs, a JSON object, e.g. '{\"disturbances\": {\"lidar_noise_std\": 0.05}}'; "
+        "stored in the entry, whose default name becomes NAME@SETTING=VALUE",
+    )
 
 
 def _add_backend_flags(parser: argparse.ArgumentParser) -> None:
@@ -124,7 +151,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from mca_gym.leaderboard.verify import compare_entries
 
     training = None if args.training_info is None else load_training_info(args.training_info)
-    shipped = _shipped_counterpart(args.env, entry_destination(args.env, args.policy, args.out, args.name))
+    shipped = _shipped_counterpart(args.env, entry_destination(args.env, args.policy, args.out, args.name, args.env_kwargs))
     path, entry = evaluate(
         args.env,
         args.policy,
@@ -138,6 +165,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         backend=args.backend,
         ray_address=args.ray_address,
         force=args.force,
+        env_kwargs=args.env_kwargs,
     )
     agg, ev = entry["aggregates"], entry["evaluation"]
     sr, cr = agg["success"]["mean"], agg["collision"]["mean"]
@@ -157,6 +185,24 @@ def _evaluate(args: argparse.Namespace) -> int:
         return 0
     for line in compare_entries(entry, shipped_entry, label):
         print(line)
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from mca_gym.leaderboard.sweep import run_sweep
+
+    results = run_sweep(
+        args.env, args.policy, args.disturbance, suite=args.suite, episodes=args.episodes, workers=args.workers,
+        out=args.out, name=args.name, env_kwargs=args.env_kwargs, progress=not args.no_progress,
+        backend=args.backend, ray_address=args.ray_address, force=args.force,
+    )
+    for path, entry in results:
+        agg = entry["aggregates"]
+        print(
+            f"wrote {_display(path)}: {entry['sweep']['name']} = {entry['sweep']['value']}, "
+            f"success rate {agg['success']['mean']:.3f}, collision rate {agg['collision']['mean']:.3f}, "
+            f"{entry['evaluation']['wall_time_s']:.1f} s"
+        )
     return 0
 
 
@@ -231,7 +277,7 @@ def _aggregate(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {"evaluate": _evaluate, "render": _render, "verify": _verify, "aggregate": _aggregate}
+_COMMANDS = {"evaluate": _evaluate, "sweep": _sweep, "render": _render, "verify": _verify, "aggregate": _aggregate}
 
 
 def _raise_terminated(signum: int, frame: object) -> None:

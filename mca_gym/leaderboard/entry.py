@@ -5,6 +5,10 @@ An entry is ``<out>/<env id>/<entry name>.json`` with these keys (``schema_versi
 ``schema_version``  1.
 ``name``            entry name (also the file name).
 ``env_id``          Gymnasium id of the env.
+``env_kwargs``      optional: env constructor kwargs played on top of the id (a JSON object,
+                    :mod:`mca_gym.leaderboard.env_kwargs`); absent for the nominal env.
+``sweep``           optional: ``{name, value}`` of the sweep level the entry is
+                    (:mod:`mca_gym.leaderboard.sweep`); absent otherwise.
 ``env``             env details: ``kind`` (runner), ``difficulty``, ``observation_format``,
                     ``control_period_s``, ``safety_margin_m``, ``wheelbase_m``.
 ``suite``           ``name``, ``seeds`` (the layout seeds played, in order), ``seeds_hash``
@@ -67,7 +71,7 @@ REQUIRED_KEYS = (
 )
 CONFIDENCE = 0.95
 BOOTSTRAP_SEED = 0
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,99}$")
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+@=-]{0,99}$")
 _VERSIONED = {
     "mca_gym": None, "gymnasium": "gymnasium", "numpy": "numpy", "pymunk": "pymunk",
     "pettingzoo": "pettingzoo", "torch": "torch", "stable_baselines3": "stable-baselines3",
@@ -79,9 +83,12 @@ _VERSIONED = {
 
 
 def check_name(name: str) -> str:
-    """An entry name: letters, digits and ``._+-``, starting with a letter or digit."""
+    """An entry name: letters, digits and ``._+-@=``, starting with a letter or digit.
+
+    ``@`` and ``=`` appear in the names of entries with env kwargs (``mca@lidar_noise_std=0.05``).
+    """
     if not _NAME_RE.match(name):
-        raise LeaderboardError(f"bad entry name {name!r}: use letters, digits and ._+- (at most 100)")
+        raise LeaderboardError(f"bad entry name {name!r}: use letters, digits and ._+-@= (at most 100)")
     return name
 
 

@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ from mca_gym.leaderboard.entry import (
     validate,
     write_entry,
 )
+from mca_gym.leaderboard.env_kwargs import EnvKwargsError, name_with, parse_env_kwargs
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.parallel import Task, check_backend, default_workers, run_tasks
 from mca_gym.leaderboard.paths import leaderboard_root, resolve_portable, scrub_paths
@@ -153,6 +155,7 @@ def _identity(entry: Mapping[str, Any]) -> dict[str, Any]:
     """What makes two entries the same evaluation: env, suite, seeds, policies and their files."""
     return {
         "env_id": entry.get("env_id"),
+        "env_kwargs": entry.get("env_kwargs") or {},
         "suite": (entry.get("suite") or {}).get("name"),
         "seeds": (entry.get("suite") or {}).get("seeds"),
         "policies": [run.get("policy") for run in entry.get("runs") or [] if isinstance(run, Mapping)],
@@ -165,8 +168,8 @@ def _identity(entry: Mapping[str, Any]) -> dict[str, Any]:
 def check_overwrite(path: Path, planned: Mapping[str, Any]) -> None:
     """LeaderboardError when ``path`` holds an entry of another evaluation than ``planned``.
 
-    A re-run of the same evaluation (env, suite, seeds, policy specs and checkpoint hashes)
-    replaces its entry; anything else there is kept unless the caller forces it.
+    A re-run of the same evaluation (env, env kwargs, suite, seeds, policy specs and checkpoint
+    hashes) replaces its entry; anything else there is kept unless the caller forces it.
     """
     if not path.exists():
         return
@@ -196,16 +199,18 @@ def play_runs(
     desc: str,
     backend: str = "process",
     ray_address: str | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> list[list[EpisodeResult]]:
     """Results of every (run, seed), runs x seeds; trajectories of run 0's first episodes.
 
-    ``backend`` and ``ray_address`` choose where episodes run (:func:`parallel.run_tasks`).
+    ``backend`` and ``ray_address`` choose where episodes run (:func:`parallel.run_tasks`);
+    ``env_kwargs`` go to every env constructor (:mod:`mca_gym.leaderboard.env_kwargs`).
     """
     runner = runner_for(env_id)
     for spec in specs:  # fail fast, in this process, before any worker starts
-        runner.check(env_id, policy_source(spec), seeds[0])
+        runner.check(env_id, policy_source(spec), seeds[0], env_kwargs)
     tasks = [
-        Task(env_id, spec, seed, keep_trajectory=(run == 0 and j < TRAJECTORY_EPISODES))
+        Task(env_id, spec, seed, keep_trajectory=(run == 0 and j < TRAJECTORY_EPISODES), env_kwargs=env_kwargs or None)
         for run, spec in enumerate(specs)
         for j, seed in enumerate(seeds)
     ]
@@ -226,8 +231,14 @@ def build_entry(
     evaluation: dict[str, Any],
     versions: dict[str, Any] | None = None,
     commit: str | None | bool = False,
+    env_kwargs: Mapping[str, Any] | None = None,
+    sweep: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """An entry (schema in :mod:`mca_gym.leaderboard.entry`) from played results."""
+    """An entry (schema in :mod:`mca_gym.leaderboard.entry`) from played results.
+
+    ``env_kwargs`` and ``sweep`` are stored only when given (non-empty), so an entry of the
+    nominal env has exactly the keys it always had.
+    """
     episodes = [
         {"run": r, "seed": res.seed, "metrics": res.metrics} for r, run in enumerate(results) for res in run
     ]
@@ -239,6 +250,8 @@ def build_entry(
         "schema_version": SCHEMA_VERSION,
         "name": name,
         "env_id": env_id,
+        **({"env_kwargs": dict(env_kwargs)} if env_kwargs else {}),
+        **({"sweep": dict(sweep)} if sweep else {}),
         "env": env,
         "suite": {
             "name": suite,
@@ -274,6 +287,8 @@ def evaluate(
     backend: str = "process",
     ray_address: str | None = None,
     force: bool = False,
+    env_kwargs: str | Mapping[str, Any] | None = None,
+    sweep: Mapping[str, Any] | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """Evaluate one policy (or several runs of one method) and write its entry.
 
@@ -285,7 +300,8 @@ def evaluate(
         workers: processes, default min(cpu count, 2); results do not depend on it.
         out: leaderboard folder; the entry goes to ``<out>/<env id>/<name>.json``. Default
             ``runs/leaderboard`` (ignored by git); the shipped entries are in ``leaderboards``.
-        name: entry name; default derived from the spec.
+        name: entry name; default derived from the spec, followed by ``@<settings>`` with
+            env kwargs (:func:`mca_gym.leaderboard.env_kwargs.name_with`).
         training: training details, a dict (or a list of dicts, one per run).
         progress: show a progress bar when stderr is a terminal.
         backend: ``"process"`` (local processes, default) or ``"ray"`` (Ray tasks); the
@@ -294,6 +310,9 @@ def evaluate(
             local Ray instance.
         force: replace an entry of another evaluation at the destination (by default that is
             an error: a re-run of the same evaluation replaces its entry, nothing else does).
+        env_kwargs: env constructor kwargs on top of the id, a JSON object or its text (``--env-kwargs``),
+            stored in the entry and replayed by ``verify``.
+        sweep: the ``{"name", "value"}`` record of a sweep level (:mod:`mca_gym.leaderboard.sweep`).
 
     Returns:
         (path of the entry, the entry).
@@ -303,27 +322,16 @@ def evaluate(
             destination, another evaluation's entry there, or a misfit policy; all but the
             last are found before any episode is played, and nothing is written then.
     """
-    runner = runner_for(env_id)
-    seeds = select_seeds(suite, episodes)
-    specs, path = _plan(env_id, policies, out, name)
-    name = path.stem
     workers = check_workers(workers)
     check_backend(backend)
-    check_destination(path)
-    per_run_training = _training_per_run(training, len(specs), leaderboard_root(out))
-    sources = [policy_source(s) for s in specs]
-    env = runner.describe(env_id, sources[0].observation_format)
-    runs = []
-    for source, info in zip(sources, per_run_training):
-        details = source.details()
-        details["observation_format"] = source.observation_format
-        details["training"] = info
-        runs.append(details)
-    if not force:
-        check_overwrite(path, {"env_id": env_id, "suite": {"name": suite, "seeds": seeds}, "runs": runs})
+    plan = _prepare(env_id, policies, env_kwargs, suite=suite, episodes=episodes, out=out, name=name,
+                    training=training, force=force)
+    specs, seeds, path, env, runs, kwargs = plan.specs, plan.seeds, plan.path, plan.env, plan.runs, plan.env_kwargs
+    name = path.stem
     start = time.perf_counter()
     results = play_runs(
-        env_id, specs, seeds, workers, progress=progress, desc=name, backend=backend, ray_address=ray_address
+        env_id, specs, seeds, workers, progress=progress, desc=name, backend=backend, ray_address=ray_address,
+        env_kwargs=kwargs,
     )
     wall = time.perf_counter() - start
     entry = build_entry(
@@ -341,6 +349,8 @@ def evaluate(
             "wall_time_s": round(wall, 3),
             "created_utc": utc_now(),
         },
+        env_kwargs=kwargs,
+        sweep=sweep,
     )
     try:
         write_entry(path, entry)
@@ -350,7 +360,11 @@ def evaluate(
 
 
 def _plan(
-    env_id: str, policies: str | Sequence[str], out: str | os.PathLike[str], name: str | None
+    env_id: str,
+    policies: str | Sequence[str],
+    out: str | os.PathLike[str],
+    name: str | None,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> tuple[list[PolicySpec], Path]:
     runner = runner_for(env_id)
     texts = [policies] if isinstance(policies, str) else list(policies)
@@ -358,22 +372,112 @@ def _plan(
         raise LeaderboardError("no policy given")
     root = leaderboard_root(out)
     specs = [parse_spec(t, runner.reference, root) for t in texts]
-    name = check_name(name) if name is not None else default_name(specs)
-    return specs, entry_path(out, env_id, name)
+    if name is None:
+        name = name_with(default_name(specs), env_kwargs or {})
+        if len(name) > 100:
+            raise LeaderboardError(f"the default entry name {name!r} is longer than 100 characters: pass --name NAME")
+    return specs, entry_path(out, env_id, check_name(name))
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """An evaluation checked before any episode is played."""
+
+    specs: list[PolicySpec]
+    seeds: list[int]
+    path: Path
+    env: dict[str, Any]
+    runs: list[dict[str, Any]]
+    env_kwargs: dict[str, Any]
+
+
+def _prepare(
+    env_id: str,
+    policies: str | Sequence[str],
+    env_kwargs: str | Mapping[str, Any] | None,
+    *,
+    suite: str,
+    episodes: int | None,
+    out: str | os.PathLike[str],
+    name: str | None,
+    training: Any = None,
+    force: bool = False,
+    flag: str = "--env-kwargs",
+) -> _Prepared:
+    """Every check of :func:`evaluate` that needs no episode (the env built with its kwargs).
+
+    ``flag`` is what errors on the env kwargs name: the option that gave them.
+    """
+    runner = runner_for(env_id)
+    seeds = select_seeds(suite, episodes)
+    kwargs = parse_env_kwargs(env_kwargs, flag)
+    specs, path = _plan(env_id, policies, out, name, kwargs)
+    check_destination(path)
+    per_run_training = _training_per_run(training, len(specs), leaderboard_root(out))
+    sources = [policy_source(s) for s in specs]
+    try:
+        env = runner.describe(env_id, sources[0].observation_format, kwargs)
+    except EnvKwargsError as exc:
+        raise EnvKwargsError(f"{flag}: {exc}") from None
+    runs = []
+    for source, info in zip(sources, per_run_training):
+        details = source.details()
+        details["observation_format"] = source.observation_format
+        details["training"] = info
+        runs.append(details)
+    if not force:
+        check_overwrite(
+            path, {"env_id": env_id, "env_kwargs": kwargs, "suite": {"name": suite, "seeds": seeds}, "runs": runs}
+        )
+    return _Prepared(specs, seeds, path, env, runs, kwargs)
+
+
+def check_level(
+    env_id: str,
+    policies: str | Sequence[str],
+    env_kwargs: Mapping[str, Any],
+    *,
+    suite: str,
+    episodes: int | None,
+    out: str | os.PathLike[str],
+    name: str | None,
+    force: bool = False,
+    flag: str = "--env-kwargs",
+) -> Path:
+    """Check one evaluation with ``env_kwargs`` (a sweep level) and take one step of it; its entry's path.
+
+    Raises:
+        LeaderboardError: whatever :func:`evaluate` would raise before playing, or the
+            policy's first step with those env kwargs; errors on the kwargs name ``flag``.
+    """
+    plan = _prepare(
+        env_id, policies, env_kwargs, suite=suite, episodes=episodes, out=out, name=name, force=force, flag=flag
+    )
+    runner = runner_for(env_id)
+    for spec in plan.specs:
+        try:
+            runner.check(env_id, policy_source(spec), plan.seeds[0], plan.env_kwargs)
+        except EnvKwargsError as exc:
+            raise EnvKwargsError(f"{flag}: {exc}") from None
+    return plan.path
 
 
 def entry_destination(
-    env_id: str, policies: str | Sequence[str], out: str | os.PathLike[str] = DEFAULT_OUT, name: str | None = None
+    env_id: str,
+    policies: str | Sequence[str],
+    out: str | os.PathLike[str] = DEFAULT_OUT,
+    name: str | None = None,
+    env_kwargs: str | Mapping[str, Any] | None = None,
 ) -> Path:
     """The path :func:`evaluate` would write its entry to (``<out>/<env id>/<name>.json``)."""
-    return _plan(env_id, policies, out, name)[1]
+    return _plan(env_id, policies, out, name, parse_env_kwargs(env_kwargs))[1]
 
 
 def combine_entries(entries: Sequence[Mapping[str, Any]], name: str) -> dict[str, Any]:
     """One entry with the runs of several (e.g. one per training seed) on the same seeds.
 
     Raises:
-        LeaderboardError: when the entries differ in env, env details or seeds.
+        LeaderboardError: when the entries differ in env, env details, env kwargs or seeds.
     """
     if len(entries) < 1:
         raise LeaderboardError("aggregate needs at least one entry")
@@ -387,6 +491,8 @@ def combine_entries(entries: Sequence[Mapping[str, Any]], name: str) -> dict[str
             k: v for k, v in first["env"].items() if k != "observation_format"
         }:
             raise LeaderboardError(f"entries {first['name']!r} and {e['name']!r} differ in env settings")
+        if (e.get("env_kwargs") or {}) != (first.get("env_kwargs") or {}) or e.get("sweep") != first.get("sweep"):
+            raise LeaderboardError(f"entries {first['name']!r} and {e['name']!r} differ in env kwargs")
     runs: list[dict[str, Any]] = []
     episodes: list[dict[str, Any]] = []
     for e in entries:
@@ -400,6 +506,7 @@ def combine_entries(entries: Sequence[Mapping[str, Any]], name: str) -> dict[str
     walls = [e["evaluation"].get("wall_time_s") for e in entries]
     entry = {
         **{k: first[k] for k in ("schema_version", "env_id", "env", "suite", "policy", "trajectories", "versions", "git_commit")},
+        **{k: first[k] for k in ("env_kwargs", "sweep") if first.get(k)},
         "name": check_name(name),
         "reference": all(r["policy"] == "mca" for r in runs),
         "runs": runs,

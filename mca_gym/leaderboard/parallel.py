@@ -20,10 +20,11 @@ import multiprocessing
 import os
 import sys
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+from typing import Any
 
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.runners import EpisodeResult, runner_for
@@ -38,6 +39,8 @@ class Task:
     spec: PolicySpec
     seed: int
     keep_trajectory: bool = False
+    env_kwargs: Mapping[str, Any] | None = None
+    """Env constructor kwargs on top of the id (:mod:`mca_gym.leaderboard.env_kwargs`)."""
 
 
 def cpu_count() -> int:
@@ -75,7 +78,7 @@ def play_task(task: Task) -> EpisodeResult:
     """Play one task's episode (in a worker or in this process)."""
     source = policy_source(task.spec)
     _torch_single_thread()
-    return runner_for(task.env_id).play(task.env_id, source, task.seed, task.keep_trajectory)
+    return runner_for(task.env_id).play(task.env_id, source, task.seed, task.keep_trajectory, task.env_kwargs)
 
 
 def _watch_parent(conn: Connection) -> None:

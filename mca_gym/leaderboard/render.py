@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from mca_gym.leaderboard.entry import find_entries, read_entry, safe_name, write_atomic
+from mca_gym.leaderboard.env_kwargs import label
 from mca_gym.leaderboard.plots import metrics_plot, trajectory_plot
 from mca_gym.leaderboard.tables import (
     RATIO_CAP,
@@ -19,6 +20,7 @@ from mca_gym.leaderboard.tables import (
     provenance_table,
     ranked,
 )
+from mca_gym.leaderboard.sweep_report import is_sweep, sweep_sections
 
 _SUITE_ORDER = {"test": 0, "validation": 1, "train": 2}
 
@@ -69,17 +71,23 @@ that never succeeds scores 0 however smooth it is, and no single metric contribu
 """
 
 
-def _group(entries: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+def _group(entries: list[dict[str, Any]]) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    """Entries by (env, suite, env kwargs label): the nominal groups (label "") first; sweep levels left out."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
     for e in entries:
-        groups[(e["env_id"], e["suite"]["name"])].append(e)
-    return dict(sorted(groups.items(), key=lambda kv: (kv[0][0], _SUITE_ORDER.get(kv[0][1], 9), kv[0][1])))
+        if not is_sweep(e):
+            groups[(e["env_id"], e["suite"]["name"], label(e.get("env_kwargs") or {}))].append(e)
+    return dict(sorted(groups.items(), key=lambda kv: (kv[0][2] != "", kv[0][0], _SUITE_ORDER.get(kv[0][1], 9), kv[0][1], kv[0][2])))
 
 
 def render(out: str | os.PathLike[str] = "leaderboards") -> Path:
     """Write ``<out>/README.md`` and its PNGs under ``<out>/plots/``; returns the README path.
 
-    PNGs under ``plots/`` that no current entry produces are removed.
+    The main tables hold the entries of the nominal envs; entries with env kwargs follow in
+    tables of their own (one per env, suite and settings, the ``mca`` entry with the same
+    settings as reference), and sweep levels only in the sweeps' part
+    (:mod:`mca_gym.leaderboard.sweep_report`). PNGs under ``plots/`` that no current entry
+    produces are removed.
     """
     out = Path(out)
     entries = [read_entry(p) for p in find_entries(out)]
@@ -88,11 +96,11 @@ def render(out: str | os.PathLike[str] = "leaderboards") -> Path:
     parts = [_INTRO.format(cap=RATIO_CAP)]
     if not entries:
         parts.append("No entries yet.\n")
-    for (env_id, suite), group in _group(entries).items():
+    for (env_id, suite, settings), group in _group(entries).items():
         reference = pick_reference(group)
         order = [e for e, _ in ranked(group, reference)]
-        stem = f"{safe_name(env_id)}__{safe_name(suite)}"
-        parts.append(f"## {env_id} — suite `{suite}`\n")
+        stem = f"{safe_name(env_id)}__{safe_name(suite)}" + (f"__{safe_name(settings)}" if settings else "")
+        parts.append(f"## {env_id} — suite `{suite}`" + (f" — with `{settings}`" if settings else "") + "\n")
         if reference is None:
             parts.append("No reference (`mca`) entry for this env and suite yet: no ratios, no score.\n")
         else:
@@ -120,6 +128,9 @@ def render(out: str | os.PathLike[str] = "leaderboards") -> Path:
         if links:
             parts.append("Trajectories (first episodes, beside the reference's): " + " · ".join(links) + "\n")
         parts.append("<details><summary>Provenance</summary>\n\n" + provenance_table(order) + "\n\n</details>\n")
+    sweep_parts, sweep_pngs = sweep_sections(entries, plots_dir)
+    parts.extend(sweep_parts)
+    made |= sweep_pngs
     readme = write_atomic(out / "README.md", "\n".join(parts))
     if plots_dir.is_dir():
         for png in plots_dir.glob("*.png"):

@@ -35,6 +35,7 @@ from typing import Any
 
 from mca_gym.scenarios.generator import SUITES, seeds_hash
 from mca_gym.leaderboard.entry import check_name, compute_aggregates, package_versions, read_entry
+from mca_gym.leaderboard.env_kwargs import EnvKwargsError, get_path, has_path, parse_env_kwargs, parse_path
 from mca_gym.leaderboard.errors import LeaderboardError
 from mca_gym.leaderboard.evaluation import TRAJECTORY_EPISODES, check_workers, parse_stored_spec, play_runs
 from mca_gym.leaderboard.parallel import check_backend
@@ -146,6 +147,14 @@ def check_form(entry: Mapping[str, Any], where: str = "entry") -> None:
     f.str(entry["name"], "name")
     check_name(entry["name"])
     f.str(entry["env_id"], "env_id")
+    if "env_kwargs" in entry:
+        f.obj(entry["env_kwargs"], "env_kwargs")
+    if "sweep" in entry:
+        sweep = f.obj(entry["sweep"], "sweep")
+        f.str(f.get(sweep, "name", "sweep.name"), "sweep.name")
+        value = f.get(sweep, "value", "sweep.value")
+        if not _is_number(value) and not isinstance(value, bool):
+            f.fail("sweep.value", "a number or true/false", value)
     f.obj(entry["env"], "env")
     suite = f.obj(entry["suite"], "suite")
     f.str(f.get(suite, "name", "suite.name"), "suite.name")
@@ -325,10 +334,21 @@ def check_consistency(
     reference = all(run["policy"] == "mca" for run in runs)
     if entry["reference"] is not reference:
         out.append(f"reference is {entry['reference']}, but the runs' policies make it {reference}")
-    env = _roundtrip(runner.describe(entry["env_id"], policy_source(specs[0]).observation_format))
+    env_kwargs = entry_env_kwargs(entry, out)
+    env = dict(entry["env"])
+    if env_kwargs is None:
+        report.replayable = False
+        env_kwargs = dict(entry["env_kwargs"])
+    else:
+        try:
+            env = _roundtrip(runner.describe(entry["env_id"], policy_source(specs[0]).observation_format, env_kwargs))
+        except EnvKwargsError as exc:
+            out.append(f"env_kwargs: {exc}")
+            report.replayable = False
     for key in sorted(set(env) | set(entry["env"])):
         if entry["env"].get(key, "<missing>") != env.get(key, "<missing>"):
             out.append(f"env.{key} is {entry['env'].get(key, '<missing>')!r}, but {entry['env_id']} gives {env.get(key, '<missing>')!r}")
+    check_sweep_record(entry, env_kwargs, out)
     if entry["evaluation"]["deterministic"] is not True:
         out.append("evaluation.deterministic is false; the leaderboard plays deterministic actions only")
 
@@ -347,6 +367,39 @@ def check_consistency(
     if Path(report.entry).stem != entry["name"]:
         report.notes.append(f"the entry is named {entry['name']!r} but its file is {Path(report.entry).name}")
     return seeds
+
+
+def entry_env_kwargs(entry: Mapping[str, Any], out: list[str]) -> dict[str, Any] | None:
+    """The entry's env kwargs as :func:`parse_env_kwargs` accepts them (``{}`` when absent).
+
+    An ``env_kwargs`` present but empty (the nominal env has none) is reported in ``out``; a
+    kwarg the leaderboard reserves too, and then the result is None (not replayable).
+    """
+    if "env_kwargs" not in entry:
+        return {}
+    if not entry["env_kwargs"]:
+        out.append("env_kwargs is empty; an entry of the nominal env has no env_kwargs")
+    try:
+        return parse_env_kwargs(entry["env_kwargs"], "env_kwargs")
+    except EnvKwargsError as exc:
+        out.append(str(exc))
+        return None
+
+
+def check_sweep_record(entry: Mapping[str, Any], env_kwargs: Mapping[str, Any], out: list[str]) -> None:
+    """Report in ``out`` a ``sweep`` record whose level is not the one its env kwargs set."""
+    sweep = entry.get("sweep")
+    if sweep is None:
+        return
+    try:
+        path = parse_path(sweep["name"], "sweep.name")
+    except EnvKwargsError as exc:
+        out.append(str(exc))
+        return
+    if not has_path(env_kwargs, path):
+        out.append(f"sweep.name {sweep['name']!r} is not set by env_kwargs {env_kwargs!r}")
+    elif not _same(sweep["value"], get_path(env_kwargs, path)):
+        out.append(f"sweep.value is {sweep['value']!r}, but env_kwargs set {sweep['name']} to {get_path(env_kwargs, path)!r}")
 
 
 # ----------------------------------------------------------------------------- replay
@@ -437,7 +490,7 @@ def verify_entry(
     report.replayed, report.episodes = list(replay), len(replay)
     results = play_runs(
         env_id, specs, replay, workers, progress=progress, desc=f"verify {entry['name']}",
-        backend=backend, ray_address=ray_address,
+        backend=backend, ray_address=ray_address, env_kwargs=entry.get("env_kwargs") or {},
     )
     stored_eps = {(int(ep["run"]), int(ep["seed"])): ep["metrics"] for ep in entry["episodes"]}
     for r, run_results in enumerate(results):
