@@ -40,3 +40,15 @@ def test_one_tiny_trial_writes_the_study_the_table_and_a_loadable_yaml(tmp_path)
 def test_bad_budget_is_one_clear_error() -> None:
     with pytest.raises(SystemExit, match="--budget must be a positive integer"):
         tune.main(["--budget", "0"])
+
+
+def test_waypoint_counts_are_those_the_env_plays() -> None:
+    import gymnasium as gym
+
+    layouts = [*tune.envs_mod.validation_layouts(3)]
+    env = gym.make("MCAWaypointCorridor-v0", seed_set="validation")
+    played = []
+    for seed in layouts:
+        env.reset(options={"layout_seed": seed})
+        played.append(len(env.unwrapped.task.targets))
+    assert tune.waypoint_counts("MCAWaypointCorridor-v0", layouts) == played

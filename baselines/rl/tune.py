@@ -2,11 +2,11 @@
 
 Each trial trains from the YAML's hyperparameters (``baselines/rl/hyperparams/<algo>.yml``)
 with a sampled subset replaced, for a fixed budget of env steps, and is scored every
-``--eval-every`` steps by its deterministic success rate on the first ``--n-eval-episodes``
-validation layouts (the test suite is never used). The TPE sampler is seeded; the median
-pruner stops a trial whose intermediate success is below the median of earlier trials at the
-same step. The study lives in an SQLite file, so a rerun with the same ``--study-dir`` continues
-it (``load_if_exists``) until ``--trials`` trials are complete.
+``--eval-every`` steps on the first ``--n-eval-episodes`` validation layouts (the test suite is
+never used) by :func:`validation_score`: 1 per success, else the fraction of waypoints passed.
+The TPE sampler is seeded; the median pruner stops a trial whose intermediate score is below the
+median of earlier trials at the same step. The study lives in an SQLite file, so a rerun with
+the same ``--study-dir`` continues it (``load_if_exists``) until ``--trials`` trials are complete.
 
 Results: ``<study-dir>/trials.csv`` (every trial: its parameters, state, value) and the best
 trial's hyperparameters as a YAML file usable with ``python -m baselines.rl.train
@@ -79,19 +79,35 @@ SAMPLERS: dict[str, Callable[[Any], dict[str, Any]]] = {"ppo": sample_ppo, "sac"
 
 
 # ------------------------------------------------------------------ one trial
-def validation_success(model: Any, eval_env: Any, n_episodes: int) -> float:
-    """Deterministic success rate over the eval env's first ``n_episodes`` validation layouts."""
+def waypoint_counts(env_id: str, layouts: Sequence[int]) -> list[int]:
+    """How many waypoints each validation layout has (from the generator, as the env draws them)."""
+    import gymnasium as gym
+
+    from mca_gym.scenarios.generator import generate_scenario
+
+    difficulty = gym.spec(env_id).kwargs.get("difficulty", "cluttered")
+    return [len(generate_scenario(seed, difficulty).waypoints) for seed in layouts]
+
+
+def validation_score(model: Any, eval_env: Any, counts: Sequence[int]) -> float:
+    """Mean over the validation layouts of 1 for a success, else the fraction of waypoints passed.
+
+    Success alone is 0 for every trial early in training, which leaves the sampler and the pruner
+    blind; the passed fraction ranks such trials and equals the success rate once they succeed.
+    """
     from stable_baselines3.common.evaluation import evaluate_policy
 
     eval_env.seed(0)  # a seeded reset restarts LayoutCycle: every evaluation plays the same layouts
-    successes: list[bool] = []
+    scores: list[float] = []
 
     def on_step(locals_: dict[str, Any], _globals: dict[str, Any]) -> None:
         if locals_["done"]:
-            successes.append(bool(locals_["info"].get("is_success", False)))
+            info = locals_["info"]
+            n = counts[len(scores) % len(counts)]
+            scores.append(1.0 if info.get("is_success", False) else float(info.get("waypoint_index", 0)) / n)
 
-    evaluate_policy(model, eval_env, n_eval_episodes=n_episodes, deterministic=True, callback=on_step, warn=False)
-    return float(np.mean(successes)) if successes else 0.0
+    evaluate_policy(model, eval_env, n_eval_episodes=len(counts), deterministic=True, callback=on_step, warn=False)
+    return float(np.mean(scores)) if scores else 0.0
 
 
 def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eval_episodes: int, vec_env: str):
@@ -121,7 +137,7 @@ def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eva
 
 
 def make_objective(args: argparse.Namespace) -> Callable[[Any], float]:
-    """The trial function: sample, train ``--budget`` steps, report validation success every ``--eval-every``."""
+    """The trial function: sample, train ``--budget`` steps, report the validation score every ``--eval-every``."""
     import optuna
 
     base = cfg.load_hyperparams(args.algo, args.env)
@@ -135,6 +151,7 @@ def make_objective(args: argparse.Namespace) -> Callable[[Any], float]:
                 raise optuna.TrialPruned("batch_size does not divide n_steps * n_envs")
         cfg.validate_hyperparams(args.algo, params, f"trial {trial.number}")
         model, eval_env, sync = build_trial(args.algo, args.env, params, args.seed, args.n_eval_episodes, args.vec_env)
+        counts = waypoint_counts(args.env, envs_mod.validation_layouts(args.n_eval_episodes))
         start, value, done = time.time(), 0.0, 0
         try:
             while done < args.budget:
@@ -142,10 +159,10 @@ def make_objective(args: argparse.Namespace) -> Callable[[Any], float]:
                 model.learn(chunk, reset_num_timesteps=False)
                 done = model.num_timesteps
                 sync()
-                value = validation_success(model, eval_env, args.n_eval_episodes)
+                value = validation_score(model, eval_env, counts)
                 trial.report(value, done)
                 if trial.should_prune():
-                    raise optuna.TrialPruned(f"validation success {value:.2f} at {done} steps")
+                    raise optuna.TrialPruned(f"validation score {value:.2f} at {done} steps")
         finally:
             trial.set_user_attr("env_steps", int(model.num_timesteps))
             trial.set_user_attr("wall_time_s", round(time.time() - start, 1))
@@ -178,7 +195,7 @@ def best_yaml(study: Any, algo: str, env_id: str, args: argparse.Namespace) -> s
     header = (
         f"# Found by python -m baselines.rl.tune --algo {algo} --env {env_id} --trials {args.trials} "
         f"--budget {args.budget} --eval-every {args.eval_every} --n-eval-episodes {args.n_eval_episodes} --seed {args.seed}\n"
-        f"# (fixed overrides: {fixed}), on validation layouts only: best trial {best.number}, validation success "
+        f"# (fixed overrides: {fixed}), on validation layouts only: best trial {best.number}, validation score "
         f"{best.value:.3f} after {best.user_attrs.get('env_steps')} steps; {len(study.trials)} trials in the study.\n"
         f"# A complete block (hyperparams/{algo}.yml's default and {env_id} blocks with the tuned values):\n"
         f"#   python -m baselines.rl.train --algo {algo} --env {env_id} --hyperparams-file THIS_FILE\n"
@@ -238,7 +255,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(best_yaml(study, args.algo, args.env, args), encoding="utf-8")
     best = study.best_trial
-    print(f"best trial {best.number}: validation success {best.value:.3f} ({len(complete)} complete trials); wrote {out}")
+    print(f"best trial {best.number}: validation score {best.value:.3f} ({len(complete)} complete trials); wrote {out}")
     return 0
 
 
