@@ -368,3 +368,84 @@ def test_vector_env_refuses_disturbances_and_the_noisy_id_vectorizes_by_sync():
     obs, _ = vec.reset(seed=0)
     assert obs["lidar"].shape == (2, 36)
     vec.close()
+
+
+# ------------------------------------------------------------------------------- formation
+def formation_rollout(disturbances, steps=40, seed=1_000_001, **kwargs):
+    from mca_gym.envs import formation_v0
+
+    env = formation_v0.parallel_env(disturbances=disturbances, **kwargs)
+    obs, infos = env.reset(seed=seed, options={"layout_seed": seed})
+    out = [(obs, infos)]
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        actions = {a: np.clip([0.2, 0.0] + rng.normal(0, 0.3, 2), -1, 1).astype(np.float32) for a in env.agents}
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        out.append((obs, infos, rewards))
+    return out, env
+
+
+def observed_target_world(obs, info):
+    """The follower's observed virtual target in the world frame, from its true pose."""
+    x, y, theta = info["pose"]
+    tx, ty = (float(v) for v in obs["target"][:2])
+    return np.array([x + math.cos(theta) * tx - math.sin(theta) * ty, y + math.sin(theta) * tx + math.cos(theta) * ty])
+
+
+def test_formation_all_off_is_identical_to_no_disturbances():
+    a, env = formation_rollout({})
+    assert env._disturbance is None
+    assert data_equivalence(a, formation_rollout(None)[0], exact=True)
+
+
+def test_formation_same_seed_same_noisy_episode():
+    from mca_gym.disturbances import NOISY_FORMATION
+
+    assert data_equivalence(formation_rollout(NOISY_FORMATION)[0], formation_rollout(NOISY_FORMATION)[0], exact=True)
+
+
+def test_leader_state_delay_builds_the_followers_targets_from_the_leader_k_steps_ago():
+    k = 3
+    plain, _ = formation_rollout(None)
+    late, _ = formation_rollout({"leader_state_delay_steps": k})
+    for t in range(len(late)):
+        obs, infos = late[t][0], late[t][1]
+        for a in ("follower_0", "follower_1"):
+            true_then = plain[max(t - k, 0)][1][a]["target"][:2]
+            assert np.allclose(observed_target_world(obs[a], infos[a]), true_then, atol=1e-4)
+            assert np.allclose(infos[a]["target"], plain[t][1][a]["target"])  # rewards and info: true targets
+        # the vehicles drive alike: same actions, same world
+        assert np.allclose(infos["follower_0"]["pose"], plain[t][1]["follower_0"]["pose"])
+
+
+def test_leader_state_loss_keeps_the_last_target_received():
+    plain, _ = formation_rollout(None)
+    lost, _ = formation_rollout({"leader_state_loss": 1.0})
+    first = plain[0][1]["follower_0"]["target"][:2]
+    for obs, infos, *_ in lost:
+        assert np.allclose(observed_target_world(obs["follower_0"], infos["follower_0"]), first, atol=1e-4)
+
+
+def test_leader_link_is_refused_in_platoon_mode_and_factors_stay_off_the_policy():
+    from baselines.mca_analytic import MCAFormationPolicy
+    from mca_gym.envs import formation_v0
+
+    with pytest.raises(ValueError, match="apply to mode='formation' only"):
+        formation_v0.parallel_env(mode="platoon", disturbances={"leader_state_loss": 0.1})
+    env = formation_v0.parallel_env(disturbances={"wheelbase_scale": 1.2})
+    env.reset(seed=0)
+    assert env.world.params.wheelbase == pytest.approx(1.2 * VP.wheelbase) and env.vehicle_params == VP
+    assert MCAFormationPolicy.from_env(env).params == VP
+
+
+def test_noisy_formation_passes_the_pettingzoo_parallel_api_test():
+    from pettingzoo.test import parallel_api_test
+
+    from mca_gym.disturbances import NOISY_FORMATION
+    from mca_gym.envs import formation_noisy_v0
+
+    env = formation_noisy_v0.parallel_env(observation_format="flat")
+    assert env.disturbances == NOISY_FORMATION
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parallel_api_test(env, num_cycles=60)

@@ -74,7 +74,11 @@ Arguments
     ``leader_policy``, ``vehicle``, ``sensors``, ``task``
     (:class:`mca_gym.tasks.formation.FormationTaskConfig` or dict), ``reward_weights``,
     ``leader_reward_weights``, ``safety_margin`` (m), ``n_substeps``, ``max_cycles``,
-    ``render_mode``, ``render_config`` (:class:`mca_gym.envs.rendering.RenderConfig` or dict). Unknown
+    ``render_mode``, ``render_config`` (:class:`mca_gym.envs.rendering.RenderConfig` or dict),
+    ``disturbances`` (:class:`mca_gym.disturbances.Disturbances`, a dict or a YAML file path: as in
+    MCAWaypoint, for every vehicle alike and each follower's own observation, plus the leader
+    link's delay and loss in formation mode, the followers observing targets built from the
+    leader's state as received while rewards, info and metrics keep the true targets). Unknown
     arguments raise ValueError.
 
 Version History
@@ -93,6 +97,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from mca_gym.config import RewardWeights, SensorConfig, from_mapping
+from mca_gym.disturbances import DisturbanceModel, LeaderLink, load_disturbances
 from mca_gym.scenarios.formation import (
     FORMATION_DIFFICULTIES,
     MAX_FOLLOWERS,
@@ -110,6 +115,7 @@ from mca_gym.tasks.formation import (
     FormationTask,
     FormationTaskConfig,
     follower_observations,
+    formation_targets,
     weighted,
 )
 from mca_gym.scenarios.generator import SUITES
@@ -161,6 +167,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         max_cycles: int | None = None,
         render_mode: str | None = None,
         render_config: RenderConfig | Mapping[str, Any] | None = None,
+        disturbances: Any = None,
         **unknown: Any,
     ) -> None:
         if unknown:
@@ -208,6 +215,11 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         self.control_period = CONTROL_PERIOD
         self.render_mode = render_mode
         self.render_config = from_mapping(RenderConfig, render_config, "render_config")
+        self.disturbances = load_disturbances(disturbances)
+        if self.disturbances.leader_link_active and mode != "formation":
+            raise ValueError("disturbances.leader_state_delay_steps and leader_state_loss apply to mode='formation' only")
+        self._disturbance = DisturbanceModel(self.disturbances, self.vehicle_params) if self.disturbances.active else None
+        self._link: LeaderLink | None = None
         self._fixed_scenario = None if scenario is None else self._load(scenario)
 
         self.followers = [f"follower_{k}" for k in range(self.n_followers)]
@@ -303,11 +315,20 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
                 nodes = scenario.nodes(scenario.formation)
             starts = default_follower_starts(scenario.leader.start, nodes)
             check_starts_clear(scenario.leader, starts, self.vehicle_params.radius, "follower_starts (default)")
+        params, noise = self.vehicle_params, self._disturbance
+        if noise is not None:  # the true vehicles; policies keep the nominal vehicle_params
+            params = noise.reset(seed, self.np_random_seed, 1 + len(starts), len(scenario.leader.obstacles))
         world = World(
             scenario.leader.obstacles, scenario.leader.walls, [scenario.leader.start, *starts],
-            self.vehicle_params, CONTROL_PERIOD, self.n_substeps,
+            params, CONTROL_PERIOD, self.n_substeps,
         )
         task = FormationTask(scenario, world, self.task_config, self.mode, CONTROL_PERIOD)
+        self._link = None
+        self._seen = (task.targets, task.target_velocities)  # what the followers' targets are built from
+        if noise is not None and self.disturbances.leader_link_active:
+            cfg = self.disturbances
+            self._link = LeaderLink(cfg.leader_state_delay_steps, cfg.leader_state_loss, noise.rng, task.leader_record(world))
+            self._seen = (task.targets.copy(), task.target_velocities.copy())
         self.scenario, self.world, self.formation_task, self.task = scenario, world, task, task.waypoints
         self.agents = self.possible_agents[:]
         self._steps = 0
@@ -405,9 +426,11 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         for k, name in enumerate(self.followers):
             a = acts[name]
             commands.append(action_to_command(float(a[0]), float(a[1]), p))
-        world.step(commands)
+        world.step(commands if self._disturbance is None else self._disturbance.actuate(commands))
         self._steps += 1
         ft.update(world)
+        if self._link is not None:
+            formation_targets(self._link.send(ft.leader_record(world)), *self._seen)
         contacts = [world.contact(i) for i in range(len(vehicles))]
         collisions = [collision for collision, _ in contacts]
         success = ft.waypoints.done
@@ -478,10 +501,16 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
         k = self.sensor_config.n_obstacles
         dict_format = self.observation_format == "dict"
         out: dict[str, Any] = {}
+        noise = self._disturbance
+        seen_map = None if noise is None else noise.obstacle_map(world)
+        max_range = self.sensor_config.max_range
         if self.leader_mode != "scripted":
             layout = self.leader_layout
             flat = np.zeros(layout.size, dtype=np.float32)
-            self.last_lidar = fill_waypoint_observation(flat, layout.slices, world, ft.waypoints, self.lidar, k)
+            self.last_lidar = fill_waypoint_observation(flat, layout.slices, world, ft.waypoints, self.lidar, k, seen_map)
+            if noise is not None:
+                noise.perturb(flat, layout.slices, max_range)
+                self.last_lidar = flat[layout.slices["lidar"]].astype(np.float64)
             flat.clip(*self._leader_clip, out=flat)
             obs = layout.unflatten(flat) if dict_format else flat
             self._leader_obs = obs
@@ -489,7 +518,9 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
                 out["leader"] = obs
         layout = self.follower_layout
         block = np.zeros((self.n_followers, layout.size), dtype=np.float32)
-        follower_observations(block, layout.slices, world, ft.targets, ft.target_velocities, self.lidar, k)
+        follower_observations(block, layout.slices, world, *self._seen, self.lidar, k, seen_map)
+        if noise is not None:
+            noise.perturb(block, layout.slices, max_range)
         block.clip(*self._follower_clip, out=block)
         for j, name in enumerate(self.followers):
             out[name] = layout.unflatten(block[j]) if dict_format else block[j]

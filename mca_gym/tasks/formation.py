@@ -245,9 +245,12 @@ class FollowerObservationLayout(ObservationLayout):
 
 def follower_observations(
     out: np.ndarray, sl: dict[str, slice], world: World, targets: np.ndarray, target_velocities: np.ndarray,
-    lidar: Lidar, k: int,
+    lidar: Lidar, k: int, obstacle_map: Any = None,
 ) -> None:
     """Fill ``out`` (zeros, shape (n, size) of :class:`FollowerObservationLayout`) for vehicles 1..n.
+
+    ``obstacle_map`` (e.g. :class:`mca_gym.disturbances.ObstacleMap`), when given, is what the map
+    sensor reports instead of the world's ellipses; the lidar still sees the world.
 
     ``targets`` holds each follower's (x_T, y_T, theta_T, v_T, omega_T, c_T) and
     ``target_velocities`` its target's (vx, vy), in the world frame.
@@ -275,21 +278,22 @@ def follower_observations(
     pair[..., 0] = (z[None, :] - zf) * rot
     pair[..., 1] = (state[:, 3] * unit)[None, :] * rot
     out[:, sl["neighbours"]] = pair[_others(n)].view(np.float64).reshape(n, -1)
-    m = world.n_obstacles
+    om = world if obstacle_map is None else obstacle_map
+    m = om.n_obstacles
     if m and k > 0:
         # The ranking of :func:`mca_gym.simulator.sensors.nearest_obstacles`, for all followers at once.
-        rel_o = world.obstacle_centers.view(np.complex128)[:, 0][None, :] - zf  # (n, m)
-        score = np.abs(rel_o) - world.obstacle_axes.max(axis=1)[None, :]
+        rel_o = om.obstacle_centers.view(np.complex128)[:, 0][None, :] - zf  # (n, m)
+        score = np.abs(rel_o) - om.obstacle_axes.max(axis=1)[None, :]
         kk = min(k, m)
         idx = np.argsort(score, axis=1, kind="stable")[:, :kk]
         rows = np.empty((n, kk, 3), dtype=np.complex128)
         rows[..., 0] = rel_o[_others(n)[0], idx] * rot
-        rows[..., 1] = np.exp(2j * world.obstacle_angles[idx]) * (rot * rot)  # orientation, doubled angle
-        rows[..., 2] = world.obstacle_velocities.view(np.complex128)[idx, 0] * rot
+        rows[..., 1] = np.exp(2j * om.obstacle_angles[idx]) * (rot * rot)  # orientation, doubled angle
+        rows[..., 2] = om.obstacle_velocities.view(np.complex128)[idx, 0] * rot
         rows_f = rows.view(np.float64)  # (n, kk, 6): x, y, cos, sin, vx, vy
         ob = out[:, sl["obstacles"]].reshape(n, k, 8)
         ob[:, :kk, 0:4] = rows_f[..., 0:4]
-        ob[:, :kk, 4:6] = world.obstacle_axes[idx]
+        ob[:, :kk, 4:6] = om.obstacle_axes[idx]
         ob[:, :kk, 6:8] = rows_f[..., 4:6]
         out[:, sl["obstacle_mask"].start : sl["obstacle_mask"].start + kk] = 1.0
     lid = sl["lidar"]
@@ -702,26 +706,22 @@ class FormationTask:
         self.switches.append(event)
         return event
 
+    def leader_record(self, world: World) -> "LeaderRecord":
+        """What the followers' targets are built from (formation mode): the leader's state now."""
+        lead = world.vehicles[0]
+        # (h_dot, l_dot) of eq. 21 over real time: the schedule runs on the leader clock tau.
+        rates = self.schedule.rates(self.clock) * (abs(lead.v) / self.config.leader_speed)
+        return LeaderRecord(lead.x, lead.y, lead.theta, lead.v, self.c_L, self.c_L_dot,
+                            self.schedule.nodes(self.clock), rates)
+
     def _compute_targets(self, world: World) -> None:
         lead = world.vehicles[0]
         out = self.targets
         velocity = self.target_velocities
         if self.mode == "formation":
-            nodes = self.schedule.nodes(self.clock)
-            self.nodes = nodes
-            # (h_dot, l_dot) of eq. 21 over real time: the schedule runs on the leader clock tau.
-            rates = self.schedule.rates(self.clock) * (abs(lead.v) / self.config.leader_speed)
-            omega = lead.v * self.c_L
-            pose = (lead.x, lead.y, lead.theta)
-            cos_l, sin_l = math.cos(lead.theta), math.sin(lead.theta)
-            for k in range(self.n):
-                h, l = float(nodes[k, 0]), float(nodes[k, 1])
-                t = virtual_target_from_curvature(pose, lead.v, omega, self.c_L, self.c_L_dot, h, l)
-                out[k] = (t.x, t.y, t.theta, t.v, t.omega, target_curvature(h, l, self.c_L, t.v, t.omega))
-                # d/dt of eq. 15: the rigid node's velocity plus the node's own motion in the frame.
-                u_h = lead.v - l * omega + float(rates[k, 0])
-                u_l = h * omega + float(rates[k, 1])
-                velocity[k] = (cos_l * u_h - sin_l * u_l, sin_l * u_h + cos_l * u_l)
+            record = self.leader_record(world)
+            self.nodes = record.nodes
+            formation_targets(record, out, velocity)
             return
         history, cfg = self.history, self.config
         d = cfg.platoon_distance
@@ -775,6 +775,43 @@ class FormationTask:
             d_before, d_after, self.waypoint_event is not None, success, collision,
             s.v - v_before, s.gamma - gamma_before, p, self.control_period,
         )
+
+
+@dataclass(frozen=True)
+class LeaderRecord:
+    """The leader's state a formation's virtual targets are built from (what it sends its followers)."""
+
+    x: float
+    y: float
+    theta: float
+    """Pose of the leader, in m and rad."""
+    v: float
+    """Speed, in m/s."""
+    c_L: float
+    """Path curvature tan(gamma_L) / l_b (eq. 7), in 1/m."""
+    c_L_dot: float
+    """Its change rate over the last control period, in 1/(m s)."""
+    nodes: np.ndarray
+    """(n, 2) every follower's node (h, l), in m."""
+    rates: np.ndarray
+    """(n, 2) the nodes' (h_dot, l_dot) over real time (eq. 21), in m/s."""
+
+
+def formation_targets(record: LeaderRecord, out: np.ndarray, velocity: np.ndarray) -> None:
+    """Every follower's target (x_T, y_T, theta_T, v_T, omega_T, c_T) into ``out`` (n, 6) and its
+    velocity over the ground into ``velocity`` (n, 2), world frame, from a leader record (eq. 15-19)."""
+    lead, nodes, rates = record, record.nodes, record.rates
+    omega = lead.v * lead.c_L
+    pose = (lead.x, lead.y, lead.theta)
+    cos_l, sin_l = math.cos(lead.theta), math.sin(lead.theta)
+    for k in range(len(nodes)):
+        h, l = float(nodes[k, 0]), float(nodes[k, 1])
+        t = virtual_target_from_curvature(pose, lead.v, omega, lead.c_L, lead.c_L_dot, h, l)
+        out[k] = (t.x, t.y, t.theta, t.v, t.omega, target_curvature(h, l, lead.c_L, t.v, t.omega))
+        # d/dt of eq. 15: the rigid node's velocity plus the node's own motion in the frame.
+        u_h = lead.v - l * omega + float(rates[k, 0])
+        u_l = h * omega + float(rates[k, 1])
+        velocity[k] = (cos_l * u_h - sin_l * u_l, sin_l * u_h + cos_l * u_l)
 
 
 def weighted(terms: dict[str, float], weights: FormationRewardWeights | RewardWeights) -> float:
