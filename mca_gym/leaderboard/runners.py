@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import mca_gym  # noqa: F401  (registers the envs)
+from mca_gym.leaderboard.env_kwargs import make_env
 from mca_gym.leaderboard.errors import LeaderboardError, PolicyError
 from mca_gym.leaderboard.specs import PolicySource
 
@@ -54,12 +55,15 @@ class Runner:
     name: str
     reference: str
     """Import path of the analytic reference, the target of the ``mca`` alias."""
-    describe: Callable[[str, str], dict[str, Any]]
-    """(env_id, observation_format) -> env details stored in the entry."""
-    check: Callable[[str, PolicySource, int], None]
-    """(env_id, source, seed): build everything and take one step; raise on misfit."""
-    play: Callable[[str, PolicySource, int, bool], EpisodeResult]
-    """(env_id, source, seed, keep_trajectory) -> the episode's result."""
+    describe: Callable[..., dict[str, Any]]
+    """(env_id, observation_format, env_kwargs=None) -> env details stored in the entry."""
+    check: Callable[..., None]
+    """(env_id, source, seed, env_kwargs=None): build everything and take one step; raise on misfit."""
+    play: Callable[..., EpisodeResult]
+    """(env_id, source, seed, keep_trajectory, env_kwargs=None) -> the episode's result.
+
+    ``env_kwargs`` are passed to the env constructor on top of the id
+    (:mod:`mca_gym.leaderboard.env_kwargs`); None or empty plays the registered env."""
 
 
 # ------------------------------------------------------------------------- helpers
@@ -141,10 +145,11 @@ def layout_record(scenario: Any) -> dict[str, Any]:
 # ------------------------------------------------------------------------- MCAWaypoint
 
 
-def _make_waypoint(env_id: str, observation_format: str) -> gym.Env:
+def _make_waypoint(env_id: str, observation_format: str, env_kwargs: Mapping[str, Any] | None = None) -> gym.Env:
     from mca_gym.evaluation.recording import RecordEpisode
 
-    return RecordEpisode(gym.make(env_id, observation_format=observation_format, disable_env_checker=True))
+    env = make_env(gym.make, env_id, env_kwargs, id=env_id, observation_format=observation_format, disable_env_checker=True)
+    return RecordEpisode(env)
 
 
 def _fit_spaces(obs_space: gym.Space, act_space: gym.Space, source: PolicySource) -> None:
@@ -183,8 +188,8 @@ def _drive(env: gym.Env, source: PolicySource, seed: int, max_steps: int | None)
     return steps
 
 
-def _waypoint_describe(env_id: str, observation_format: str) -> dict[str, Any]:
-    with contextlib.closing(_make_waypoint(env_id, observation_format)) as env:
+def _waypoint_describe(env_id: str, observation_format: str, env_kwargs: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    with contextlib.closing(_make_waypoint(env_id, observation_format, env_kwargs)) as env:
         u = env.unwrapped
         return {
             "kind": "waypoint",
@@ -196,15 +201,17 @@ def _waypoint_describe(env_id: str, observation_format: str) -> dict[str, Any]:
         }
 
 
-def _waypoint_check(env_id: str, source: PolicySource, seed: int) -> None:
-    with contextlib.closing(_make_waypoint(env_id, source.observation_format)) as env:
+def _waypoint_check(env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None) -> None:
+    with contextlib.closing(_make_waypoint(env_id, source.observation_format, env_kwargs)) as env:
         _drive(env, source, seed, max_steps=1)
 
 
-def _waypoint_play(env_id: str, source: PolicySource, seed: int, keep_trajectory: bool) -> EpisodeResult:
+def _waypoint_play(
+    env_id: str, source: PolicySource, seed: int, keep_trajectory: bool, env_kwargs: Mapping[str, Any] | None = None
+) -> EpisodeResult:
     from mca_gym.evaluation.metrics import episode_metrics, to_json_safe
 
-    with contextlib.closing(_make_waypoint(env_id, source.observation_format)) as env:
+    with contextlib.closing(_make_waypoint(env_id, source.observation_format, env_kwargs)) as env:
         _drive(env, source, seed, max_steps=None)
         trace = env.trace
         u = env.unwrapped
@@ -239,9 +246,9 @@ WAYPOINT = Runner(
 _WORST = {"collision": max, "min_clearance_m": min, "min_ttc_s": min, "success": min}
 
 
-def _make_formation(env_id: str, observation_format: str) -> Any:
+def _make_formation(env_id: str, observation_format: str, env_kwargs: Mapping[str, Any] | None = None) -> Any:
     module = importlib.import_module(FORMATION_ENVS[env_id])
-    return module.parallel_env(observation_format=observation_format)
+    return make_env(module.parallel_env, env_id, env_kwargs, observation_format=observation_format)
 
 
 def _formation_info(info: Mapping[str, Any], waypoint_index: int) -> dict[str, Any]:
@@ -287,8 +294,8 @@ def _formation_drive(env: Any, source: PolicySource, seed: int, max_steps: int |
     return rec
 
 
-def _formation_describe(env_id: str, observation_format: str) -> dict[str, Any]:
-    with contextlib.closing(_make_formation(env_id, observation_format)) as env:
+def _formation_describe(env_id: str, observation_format: str, env_kwargs: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    with contextlib.closing(_make_formation(env_id, observation_format, env_kwargs)) as env:
         return {
             "kind": "formation",
             "difficulty": env.difficulty,
@@ -302,16 +309,18 @@ def _formation_describe(env_id: str, observation_format: str) -> dict[str, Any]:
         }
 
 
-def _formation_check(env_id: str, source: PolicySource, seed: int) -> None:
-    with contextlib.closing(_make_formation(env_id, source.observation_format)) as env:
+def _formation_check(env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None) -> None:
+    with contextlib.closing(_make_formation(env_id, source.observation_format, env_kwargs)) as env:
         _formation_drive(env, source, seed, max_steps=1)
 
 
-def _formation_play(env_id: str, source: PolicySource, seed: int, keep_trajectory: bool) -> EpisodeResult:
+def _formation_play(
+    env_id: str, source: PolicySource, seed: int, keep_trajectory: bool, env_kwargs: Mapping[str, Any] | None = None
+) -> EpisodeResult:
     from mca_gym.evaluation.metrics import episode_metrics, to_json_safe
     from mca_gym.evaluation.recording import trace_from_steps
 
-    with contextlib.closing(_make_formation(env_id, source.observation_format)) as env:
+    with contextlib.closing(_make_formation(env_id, source.observation_format, env_kwargs)) as env:
         rec = _formation_drive(env, source, seed, max_steps=None)
         per_agent, traces = [], {}
         for a in env.possible_agents:
