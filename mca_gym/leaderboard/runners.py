@@ -198,7 +198,15 @@ def _waypoint_describe(env_id: str, observation_format: str, env_kwargs: Mapping
             "control_period_s": u.control_period,
             "safety_margin_m": u.safety_margin,
             "wheelbase_m": u.vehicle_params.wheelbase,
+            **_disturbance_record(u),
         }
+
+
+def _disturbance_record(env: Any) -> dict[str, Any]:
+    """``{"disturbances": {key: value}}`` of an env's non-default disturbances; {} when all are off
+    (entries of undisturbed envs keep their form)."""
+    disturbances = getattr(env, "disturbances", None)
+    return {"disturbances": disturbances.changed()} if disturbances is not None and disturbances.active else {}
 
 
 def _waypoint_check(env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None) -> None:
@@ -306,6 +314,7 @@ def _formation_describe(env_id: str, observation_format: str, env_kwargs: Mappin
             "control_period_s": env.control_period,
             "safety_margin_m": env.safety_margin,
             "wheelbase_m": env.vehicle_params.wheelbase,
+            **_disturbance_record(env),
         }
 
 
