@@ -118,6 +118,25 @@ def test_a_rerun_with_other_env_kwargs_under_the_same_name_is_refused(time_entri
                  env_kwargs={"reward_weights": {"time": -0.2}})
 
 
+def test_env_kwargs_update_a_registered_variant_key_by_key():
+    import gymnasium as gym
+
+    from mca_gym.leaderboard.env_kwargs import merged_with
+    from mca_gym.leaderboard.runners import _make_waypoint
+
+    assert merged_with({"difficulty": "x", "disturbances": {"a": 1, "b": 2}}, {"disturbances": {"b": 3}, "c": {"d": 4}}) == (
+        {"disturbances": {"a": 1, "b": 3}, "c": {"d": 4}}
+    )
+    registered = gym.spec("MCAWaypointNoisy-v0").kwargs["disturbances"]
+    other = next(k for k in registered if k != "lidar_noise_std")
+    env = _make_waypoint("MCAWaypointNoisy-v0", "dict", {"disturbances": {"lidar_noise_std": 0.2}})
+    try:
+        assert env.unwrapped.disturbances.lidar_noise_std == 0.2
+        assert getattr(env.unwrapped.disturbances, other) == pytest.approx(registered[other])  # kept
+    finally:
+        env.close()
+
+
 # ----------------------------------------------------------------------------- sweeps
 
 
@@ -177,15 +196,6 @@ def test_a_sweep_record_that_contradicts_the_env_kwargs_is_inconsistent(tmp_path
     assert not report.ok and any(d.startswith("sweep.value") for d in report.differences), report.differences
 
 
-def _env_takes_disturbances() -> bool:
-    import inspect
-
-    from mca_gym.envs.waypoint import MCAWaypointEnv
-
-    return "disturbances" in inspect.signature(MCAWaypointEnv.__init__).parameters
-
-
-@pytest.mark.skipif(not _env_takes_disturbances(), reason="the env's disturbances= kwarg has not landed yet")
 def test_disturbance_sweep_of_the_reference(tmp_path):
     results = run_sweep(ENV, "mca", "lidar_noise_std=0,0.1", suite="validation", episodes=1, workers=1,
                         out=tmp_path, progress=False)

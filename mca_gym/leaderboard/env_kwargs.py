@@ -7,6 +7,10 @@ formation env's ``parallel_env(**env_kwargs)``), e.g. ``{"disturbances": {"lidar
 entry of the nominal env has no such key, so the shipped entries keep their form. ``verify``
 replays with the stored kwargs, so an entry whose kwargs were edited no longer reproduces.
 
+For a registered id the kwargs are laid over the id's own (:func:`merged_with`): an object
+updates the registered object key by key, so a sweep of one disturbance on
+``MCAWaypointNoisy-v0`` keeps that variant's other disturbances.
+
 Settings are addressed by **paths**: ``sensors.map`` is ``{"sensors": {"map": ...}}``, and a
 name without a dot is a disturbance, ``lidar_noise_std`` being
 ``{"disturbances": {"lidar_noise_std": ...}}``. An entry's default name is the policy's
@@ -170,6 +174,23 @@ def label(kwargs: Mapping[str, Any]) -> str:
 def name_with(base: str, kwargs: Mapping[str, Any]) -> str:
     """Entry name of a run with env kwargs: ``<base>@<label>`` (``base`` alone without kwargs)."""
     return f"{base}@{label(kwargs)}" if kwargs else base
+
+
+def merged_with(registered: Mapping[str, Any], env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``env_kwargs`` laid over an id's registered kwargs: objects are updated key by key.
+
+    So ``{"disturbances": {"lidar_noise_std": 0.1}}`` on an id registered with other
+    disturbances changes the lidar noise and keeps the rest. Only the keys ``env_kwargs`` names
+    are returned (the registered ones still apply through the id).
+    """
+    out: dict[str, Any] = {}
+    for key, value in env_kwargs.items():
+        base = registered.get(key)
+        if isinstance(value, Mapping) and isinstance(base, Mapping):
+            out[key] = {**copy.deepcopy(dict(base)), **merged_with(base, value)}
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
 
 
 def make_env(factory: Callable[..., Any], env_id: str, env_kwargs: Mapping[str, Any] | None, **fixed: Any) -> Any:

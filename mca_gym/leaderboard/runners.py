@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import mca_gym  # noqa: F401  (registers the envs)
-from mca_gym.leaderboard.env_kwargs import make_env
+from mca_gym.leaderboard.env_kwargs import make_env, merged_with
 from mca_gym.leaderboard.errors import LeaderboardError, PolicyError
 from mca_gym.leaderboard.specs import PolicySource
 
@@ -148,7 +148,8 @@ def layout_record(scenario: Any) -> dict[str, Any]:
 def _make_waypoint(env_id: str, observation_format: str, env_kwargs: Mapping[str, Any] | None = None) -> gym.Env:
     from mca_gym.evaluation.recording import RecordEpisode
 
-    env = make_env(gym.make, env_id, env_kwargs, id=env_id, observation_format=observation_format, disable_env_checker=True)
+    kwargs = merged_with(gym.spec(env_id).kwargs, env_kwargs) if env_kwargs else None
+    env = make_env(gym.make, env_id, kwargs, id=env_id, observation_format=observation_format, disable_env_checker=True)
     return RecordEpisode(env)
 
 
