@@ -3,7 +3,8 @@
     python examples/make_docs.py [--out docs] [--fast]
 
 Runs ``examples/mca_figures.py`` (Fig. 3 phase portraits, Fig. 12-like run),
-``examples/formation_figure.py`` (Fig. 15-like run) and ``examples/env_gifs.py`` (the README's
+``examples/formation_figure.py`` (Fig. 15-like run), ``examples/pelc_figures.py`` (Fig. 5-like
+PELC shapes, Fig. 4-like global plan) and ``examples/env_gifs.py`` (the README's
 GIFs and the rendered frame), each in its own process, as a user would. ``--fast`` makes the
 GIFs and the frame from a few steps at a small size, to check that the command works; the figures
 are always made in full (they take seconds). Rerun it whenever the analytic policies change.
@@ -26,6 +27,7 @@ def commands(out: str, fast: bool) -> list[list[str]]:
     return [
         [py, os.path.join(HERE, "mca_figures.py"), "--out", out],
         [py, os.path.join(HERE, "formation_figure.py"), "--out", os.path.join(out, "formation_fig15.png")],
+        [py, os.path.join(HERE, "pelc_figures.py"), "--out", out],
         [py, os.path.join(HERE, "env_gifs.py"), "--out", out, *(["--fast"] if fast else [])],
     ]
 

@@ -24,7 +24,11 @@ TWO_OBSTACLES = [(10.0, -0.3, 1.5, 1.5, 0.0), (30.0, 1.0, 1.5, 1.5, 0.0)]
 TWO_WALLS = [((6.0, 3.0), (14.0, 3.0)), ((26.0, -3.0), (34.0, -3.0))]
 
 
-def _two(config: PlannerConfig | None = None, walls=TWO_WALLS):
+#: The tests bound the search by depth, width and steps only: no outcome depends on the clock.
+UNTIMED = PlannerConfig(time_budget=600.0)
+
+
+def _two(config: PlannerConfig = UNTIMED, walls=TWO_WALLS):
     return plan_path(TWO_START, TWO_WAYPOINTS, TWO_OBSTACLES, walls, PARAMS, config)
 
 
@@ -64,7 +68,7 @@ def test_both_sides_blocked_gives_none():
 
 
 def test_path_is_the_kinematic_model_under_the_actuator_limits_and_keeps_its_clearance():
-    config = PlannerConfig()
+    config = UNTIMED
     path = _two(config)
     dt = config.mca.control_period
     gamma = np.arctan(path.curvature * PARAMS.wheelbase)
@@ -109,12 +113,14 @@ def test_waypoint_index_follows_algorithm_1():
 
 
 def test_search_bounds():
-    assert _two(PlannerConfig(max_depth=1)) is None  # two decisions needed
-    assert _two(PlannerConfig(max_depth=2)) is not None
-    assert _two(PlannerConfig(max_steps=50)) is None  # no candidate reaches the goal in 5 s
+    assert _two(PlannerConfig(max_depth=1, time_budget=600.0)) is None  # two decisions needed
+    assert _two(PlannerConfig(max_depth=2, time_budget=600.0)) is not None
+    assert _two(PlannerConfig(max_steps=50, time_budget=600.0)) is None  # no candidate reaches the goal in 5 s
     assert _two(PlannerConfig(time_budget=1e-9)) is None  # nothing simulated after the root
+    assert _two(PlannerConfig(max_candidates=3, time_budget=600.0)) is None  # the second decision needs 2 more
+    assert len(_two(PlannerConfig(max_candidates=4, max_branching=1, time_budget=600.0)).candidates) == 4
     # beam width 1 and 2 offsets: each depth simulates 1 x 2 x 2 candidates
-    path = _two(PlannerConfig(max_branching=1, margins=(0.6, 1.2)))
+    path = _two(PlannerConfig(max_branching=1, margins=(0.6, 1.2), time_budget=600.0))
     depths = [c.depth for c in path.candidates]
     assert depths.count(1) == 4 and depths.count(2) <= 4 and max(depths) == 2
     assert {c.choice.offset for c in path.candidates} == {PARAMS.radius + 0.6, PARAMS.radius + 1.2}
@@ -122,7 +128,7 @@ def test_search_bounds():
 
 def test_arena_box_is_respected():
     # the straight way is free, but the box's north side leaves no room to go round A's north
-    path = plan_path(TWO_START, [(20.0, 0.0, 0.0)], TWO_OBSTACLES[:1], (-5.0, -20.0, 25.0, 3.0), PARAMS)
+    path = plan_path(TWO_START, [(20.0, 0.0, 0.0)], TWO_OBSTACLES[:1], (-5.0, -20.0, 25.0, 3.0), PARAMS, UNTIMED)
     assert path is not None and [(c.obstacle, c.r) for c in path.sequence] == [(0, -1)]
     assert np.all(path.y < 3.0 - PARAMS.radius)
 
@@ -138,6 +144,7 @@ def test_arena_box_is_respected():
         ({"max_depth": -1}, "max_depth"),
         ({"max_depth": 2.0}, "max_depth"),
         ({"max_branching": 0}, "max_branching"),
+        ({"max_candidates": 0}, "max_candidates"),
         ({"time_budget": 0.0}, "time_budget"),
         ({"max_steps": 0}, "max_steps"),
         ({"e_dis": 0.0}, "e_dis"),
@@ -169,6 +176,6 @@ def test_bad_inputs_raise(args, word):
 
 
 def test_config_carries_the_mca_parameters():
-    slow = plan_path(TWO_START, TWO_WAYPOINTS, TWO_OBSTACLES, TWO_WALLS, PARAMS, PlannerConfig(mca=MCAConfig(avoid_speed=0.6)))
+    slow = plan_path(TWO_START, TWO_WAYPOINTS, TWO_OBSTACLES, TWO_WALLS, PARAMS, PlannerConfig(mca=MCAConfig(avoid_speed=0.6), time_budget=600.0))
     fast = _two()
     assert slow is not None and len(slow.x) > len(fast.x)

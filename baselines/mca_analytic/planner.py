@@ -21,9 +21,12 @@ hindering obstacles", with invalid PELCs discarded (the "+" paths of Fig. 4). He
 4. Search: a beam over the tree of decisions. At each depth every kept sequence is branched, and
    the ``max_branching`` cheapest valid partial sequences, by cost so far plus the straight-line
    length still to go (a lower bound), are kept; a partial sequence that cannot beat the best
-   complete one is dropped. The search stops at ``max_depth`` decisions, or when
-   ``time_budget`` seconds have passed (the best complete sequence found is returned then).
-   Returns None when no valid complete sequence was found.
+   complete one is dropped. The search stops at ``max_depth`` decisions, after
+   ``max_candidates`` simulated candidates, or when ``time_budget`` seconds of wall clock have
+   passed; the best complete sequence found is returned then, None if there is none. The first
+   two bounds are deterministic (the same inputs give the same plan on any machine); the clock
+   is only a guard against a pathological scene, set well above what the shipped layouts need
+   (benchmarks/bench_planning.py), since a plan cut by it depends on the machine's load.
 
 Cost of a path: its length L plus ``curvature_weight`` times the integral of c^2 ds. The
 curvature term ranks two paths of nearly the same length by how hard they turn (a quarter turn at
@@ -78,8 +81,11 @@ class PlannerConfig:
     """Most avoidance decisions in a sequence; a deeper one is dropped."""
     max_branching: int = 4
     """Partial sequences kept at each depth of the search (the beam's width)."""
-    time_budget: float = 2.0
-    """Wall-clock seconds after which no new candidate is simulated."""
+    max_candidates: int = 64
+    """Most candidates simulated in one search (a deterministic bound on its cost)."""
+    time_budget: float = 5.0
+    """Wall-clock seconds after which no new candidate is simulated (a guard only: a plan cut by
+    it depends on the machine's load)."""
     max_steps: int = 2000
     """Most control periods simulated for one candidate; a candidate that needs more is invalid."""
     e_dis: float = 0.5
@@ -99,6 +105,7 @@ class PlannerConfig:
         require_positive("PlannerConfig", self, ("time_budget", "e_dis", "e_angle"))
         check_integer(self.max_depth, "PlannerConfig.max_depth", 0, 10_000)
         check_integer(self.max_branching, "PlannerConfig.max_branching", 1, 10_000)
+        check_integer(self.max_candidates, "PlannerConfig.max_candidates", 1, 10_000_000)
         check_integer(self.max_steps, "PlannerConfig.max_steps", 1, 10_000_000)
         if not isinstance(self.mca, MCAConfig):
             raise ValueError(f"PlannerConfig.mca must be an MCAConfig, got {type(self.mca).__name__}")
@@ -414,13 +421,13 @@ def plan_path(
         return None
     best: _Node | None = None
     frontier = [root]
-    out_of_time = False
+    out_of_budget = False
     for depth in range(1, config.max_depth + 1):
         children = []
         for parent in frontier:
             for choice in _choices(parent, world):
-                if time.perf_counter() - t0 > config.time_budget:
-                    out_of_time = True
+                if len(candidates) >= config.max_candidates or time.perf_counter() - t0 > config.time_budget:
+                    out_of_budget = True
                     break
                 decisions = dict(parent.decisions)
                 decisions[(choice.obstacle, choice.waypoint_index)] = (choice.r, choice.offset)
@@ -435,12 +442,12 @@ def plan_path(
                         best = child
                 elif valid:
                     children.append(child)
-            if out_of_time:
+            if out_of_budget:
                 break
         bound = math.inf if best is None else _cost(best, world)
         scored = sorted((_cost(c, world) + _to_go(c, world), i, c) for i, c in enumerate(children))
         frontier = [c for f, _, c in scored if f < bound][: config.max_branching]
-        if out_of_time or not frontier:
+        if out_of_budget or not frontier:
             break
     if best is None:
         return None
