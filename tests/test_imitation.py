@@ -130,7 +130,7 @@ def test_dagger_run_writes_a_model_the_leaderboard_loads(tmp_path):
         ("method", "ppo"), ("loss", "l1"), ("demos", 0), ("rounds", -1), ("round_episodes", 0),
         ("beta", 1.5), ("max_steps", 0), ("epochs", 0), ("batch_size", 0), ("learning_rate", 0.0),
         ("n_envs", 0), ("n_eval_episodes", -1), ("env", "formation_v0"), ("env", "NoSuchEnv-v9"),
-        ("beta_decay", 1.5), ("avoid_weight", 0.0), ("avoid_weight", float("nan")),
+        ("beta_decay", 1.5), ("avoid_weight", 0.0), ("avoid_weight", float("nan")), ("vec_env", "subproc"),
     ],
 )
 def test_bad_arguments_raise_value_error_naming_the_field(tmp_path, field, value):
@@ -282,3 +282,17 @@ def test_ship_keeps_the_expert_the_cost_and_the_curves_under_the_method_name(tmp
     assert info["checkpoint"]["round"] == record["best_round"] and info["hardware"]["device"] == "cpu"
     out = capsys.readouterr().out
     assert f"--policy sb3:ppo:{shipped}/model.zip" in out and "--name dagger" in out
+
+
+def test_native_collection_gives_the_expert_demonstrations_of_the_pymunk_envs():
+    # the expert has no contact, so the batched core's observations equal the pymunk env's
+    params = cfg.load_hyperparams("ppo", ENV, None, TINY)
+    got = {}
+    for vec in ("dummy", "native"):
+        venv = rl_envs.make_vec_env(ENV, 2, 11, rl_envs.TRAIN_SEED_SET, params.get("env_kwargs"), vec)
+        expert = MCAPolicy.from_env(gym.make(ENV, observation_format="flat", seed_set="train"))
+        got[vec] = im.collect(venv, expert, None, episodes=1, max_steps=200).data
+        venv.close()
+    assert len(got["dummy"]) == len(got["native"]) >= 200
+    np.testing.assert_allclose(got["native"].obs, got["dummy"].obs, atol=1e-5)
+    np.testing.assert_allclose(got["native"].actions, got["dummy"].actions, atol=1e-4)

@@ -78,6 +78,7 @@ EXPERT = "baselines.mca_analytic:MCAPolicy"
 """Import path of the expert, recorded in ``training.json``."""
 
 METHODS = ("bc", "dagger")
+VEC_ENVS = ("dummy", "native")
 LOSSES = ("nll", "mse")
 AVOID_MODES = ("avoid", "recover")
 """Expert controllers whose steps get ``--avoid-weight``."""
@@ -124,6 +125,8 @@ class ImitationArgs:
     """nll (log-likelihood of the expert's action) or mse (regression of the mean action)."""
     n_envs: int = 8
     """Env copies stepped together during collection."""
+    vec_env: str = "dummy"
+    """Collection envs: dummy (pymunk env copies) or native (the batched core, mca_gym.batched: same layouts, observations equal up to contacts); validation always plays the pymunk env."""
     n_eval_episodes: int = 20
     """Validation layouts (the first N of the validation suite) evaluated after each round; 0 disables."""
     hyperparams: list[str] = field(default_factory=list)
@@ -146,6 +149,8 @@ def check_args(args: ImitationArgs) -> None:
         raise ConfigError(f"--method must be one of {list(METHODS)}, got {args.method!r}")
     if args.loss not in LOSSES:
         raise ConfigError(f"--loss must be one of {list(LOSSES)}, got {args.loss!r}")
+    if args.vec_env not in VEC_ENVS:
+        raise ConfigError(f"--vec-env must be one of {list(VEC_ENVS)}, got {args.vec_env!r}")
     check_env_id(args.env)
     if not is_mca_env(args.env):
         raise ConfigError(f"--env must be an MCAWaypoint environment (the expert reads its observation layout), got {args.env!r}")
@@ -521,6 +526,7 @@ def _save_round(run_dir: Path, model, got: Collection, k: int, history: Sequence
 def train(args: ImitationArgs) -> Path:
     """Run (or continue) BC or DAgger; writes the run folder described in the module docstring; returns it."""
     check_args(args)
+    import gymnasium as gym
     import torch
 
     from baselines.mca_analytic import MCAPolicy
@@ -544,8 +550,10 @@ def train(args: ImitationArgs) -> Path:
 
     params = cfg.load_hyperparams("ppo", args.env, None, list(args.hyperparams))
     env_kwargs = params.get("env_kwargs") or {}
-    venv = envs_mod.make_vec_env(args.env, args.n_envs, args.seed, envs_mod.TRAIN_SEED_SET, env_kwargs, "dummy")
-    expert = MCAPolicy.from_env(venv.envs[0])
+    venv = envs_mod.make_vec_env(args.env, args.n_envs, args.seed, envs_mod.TRAIN_SEED_SET, env_kwargs, args.vec_env)
+    expert_env = gym.make(args.env, **envs_mod.env_kwargs_for(args.env, envs_mod.TRAIN_SEED_SET, env_kwargs))
+    expert = MCAPolicy.from_env(expert_env)
+    expert_env.close()
     model = make_learner(venv, params, args.seed)
     layouts = envs_mod.validation_layouts(args.n_eval_episodes) if args.n_eval_episodes > 0 else []
 
@@ -659,8 +667,8 @@ def build_parser() -> argparse.ArgumentParser:
             kwargs.update(nargs="*", metavar="KEY=VALUE")
         else:
             kwargs["type"] = types[str(f.type)]
-        if f.name in ("method", "loss"):
-            kwargs["choices"] = list(METHODS if f.name == "method" else LOSSES)
+        if f.name in ("method", "loss", "vec_env"):
+            kwargs["choices"] = list({"method": METHODS, "loss": LOSSES, "vec_env": VEC_ENVS}[f.name])
         parser.add_argument("--" + f.name.replace("_", "-"), **kwargs)
     return parser
 
