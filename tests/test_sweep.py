@@ -223,6 +223,18 @@ def test_breaking_point_is_the_first_level_from_nominal_below_90_percent():
     assert breaking_points(two_sided, 1.0) == [1.5, 0.8]
 
 
+def test_a_curve_gets_the_nominal_entry_at_the_nominal_level():
+    runs, suite = [{"policy": "mca"}], {"name": "test", "seeds": [1, 2]}
+    levels = [dict(_fake(f"mca@lidar_noise_std={v}", v, 1.0), runs=runs, suite=suite) for v in (0.1, 0.2)]
+    nominal = {"name": "mca", "env_id": ENV, "suite": suite, "runs": runs, "aggregates": {"success": {"mean": 1.0}}}
+    (sweep,) = group_sweeps([*levels, nominal])
+    assert [e["sweep"]["value"] for e in sweep.curves["mca"]] == [0.0, 0.1, 0.2]  # lidar_noise_std's default, 0
+    assert sweep.curves["mca"][0]["name"] == "mca"
+    for other in ({"runs": [{"policy": "other"}]}, {"suite": {"name": "test", "seeds": [1]}}):  # not the same runs
+        (sweep,) = group_sweeps([*levels, {**nominal, **other}])
+        assert [e["sweep"]["value"] for e in sweep.curves["mca"]] == [0.1, 0.2]
+
+
 def test_render_draws_the_sweep_and_keeps_the_main_tables(time_entries, tmp_path, capsys):
     src, nominal_path, _ = time_entries
     out = tmp_path / "lb"

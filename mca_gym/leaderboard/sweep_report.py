@@ -87,9 +87,15 @@ def policy_label(entry: Mapping[str, Any]) -> str:
 
 
 def group_sweeps(entries: Sequence[Mapping[str, Any]]) -> list[Sweep]:
-    """The sweeps among ``entries`` (non-sweep entries ignored), by env, suite and setting."""
+    """The sweeps among ``entries``, by env, suite and setting.
+
+    A curve without an entry at the disturbance's nominal level gets the nominal entry of the
+    same name (no env kwargs: the same env, all disturbances off) there, when that one played
+    the same runs on the same seeds (see :func:`_with_nominal`).
+    """
     groups: dict[tuple[str, str, str, str], dict[str, list[Mapping[str, Any]]]] = defaultdict(lambda: defaultdict(list))
     bases: dict[tuple[str, str, str, str], dict[str, Any]] = {}
+    nominal = {(e["env_id"], e["suite"]["name"], e["name"]): e for e in entries if not e.get("env_kwargs")}
     for e in entries:
         if not is_sweep(e):
             continue
@@ -101,11 +107,36 @@ def group_sweeps(entries: Sequence[Mapping[str, Any]]) -> list[Sweep]:
     out = []
     for key in sorted(groups, key=lambda k: (k[0], _SUITE_ORDER.get(k[1], 9), k[1], k[2], k[3])):
         curves = {
-            p: sorted(es, key=lambda e: _order(level(e)))
+            p: sorted(_with_nominal(es, nominal.get((key[0], key[1], p)), key[2], bases[key]), key=lambda e: _order(level(e)))
             for p, es in sorted(groups[key].items(), key=lambda kv: (kv[0] != "mca", kv[0]))
         }
         out.append(Sweep(key[0], key[1], key[2], bases[key], curves))
     return out
+
+
+def is_nominal_view(entry: Mapping[str, Any]) -> bool:
+    """Whether a curve's point is a nominal entry drawn at the nominal level."""
+    return bool(entry.get("_nominal_view"))
+
+
+def _with_nominal(
+    entries: list[Mapping[str, Any]], nominal: Mapping[str, Any] | None, name: str, base: Mapping[str, Any]
+) -> list[Mapping[str, Any]]:
+    """``entries`` plus a view of ``nominal`` at the disturbance's default level, if that fits.
+
+    It fits when the sweep sets nothing else (``base`` empty), ``name`` is a disturbance with a
+    default, no entry of the curve is at that level, and the nominal entry played the same
+    run specs on the same seeds as the curve's entries.
+    """
+    default = _disturbance_default(name) if "." not in name else None
+    if nominal is None or base or default is None or any(_order(level(e)) == default for e in entries):
+        return entries
+    runs = [[r["policy"] for r in e["runs"]] for e in entries]
+    seeds = [e["suite"].get("seeds") for e in entries]
+    if any(r != [x["policy"] for x in nominal["runs"]] for r in runs) or any(s != nominal["suite"].get("seeds") for s in seeds):
+        return entries
+    value = type(level(entries[0]))(default) if not isinstance(level(entries[0]), bool) else bool(default)
+    return [*entries, {**nominal, "sweep": {"name": name, "value": value}, "_nominal_view": True}]
 
 
 def nominal_level(name: str, levels: Sequence[Any]) -> Any:
@@ -209,9 +240,10 @@ def sweep_table(sweep: Sweep) -> str:
                 x, lo, hi = _stat(e, column)
                 cells.append(_fmt(x) + ("" if math.isnan(lo) or math.isnan(hi) else f" [{_fmt(lo)}, {_fmt(hi)}]"))
             agg = e["aggregation"]
+            shown = f"{e['name']} (nominal entry)" if is_nominal_view(e) else e["name"]
             lines.append(
                 "| " + " | ".join([f"`{policy}`", _level_text(level(e)), *cells,
-                                    f"{agg['num_runs']} × {agg['num_episodes']}", e["name"]]) + " |"
+                                    f"{agg['num_runs']} × {agg['num_episodes']}", shown]) + " |"
             )
     return "\n".join(lines)
 
@@ -242,9 +274,10 @@ def sweep_sections(entries: Sequence[Mapping[str, Any]], plots_dir: Path) -> tup
         "# Sweeps\n",
         "Each sweep plays the suite at every level of one env setting (`mca-leaderboard sweep`), "
         "one entry per level (`<policy>@<setting>=<level>.json`, with its `env_kwargs` and `sweep` "
-        "record); they are left out of the tables above. The curves are each entry's statistic "
-        "over all its episodes (mean for the success and collision rates, IQM otherwise) with its "
-        "95% stratified-bootstrap CI.\n",
+        "record); they are left out of the tables above. A curve's point at the nominal level (all "
+        "disturbances off) is the policy's nominal entry when the sweep has none there. The curves "
+        "are each entry's statistic over all its episodes (mean for the success and collision rates, "
+        "IQM otherwise) with its 95% stratified-bootstrap CI.\n",
     ]
     made: set[Path] = set()
     for sweep in sweeps:
