@@ -33,8 +33,13 @@ class SensorConfig:
     """Lidar range, in m (the paper's LIDAR: 10 m)."""
     n_obstacles: int = 5
     """K, how many nearest obstacle ellipses the map sensor reports."""
+    map: bool = True
+    """Whether the map sensor is on; False: the obstacle rows and their mask are all zero (the
+    lidar alone senses the obstacles)."""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.map, bool):
+            raise ValueError(f"SensorConfig.map must be True or False, got {self.map!r}")
         check_integer(self.n_rays, "SensorConfig.n_rays", 1, MAX_RAYS)
         check_integer(self.n_obstacles, "SensorConfig.n_obstacles", 1, MAX_MAP_OBSTACLES)
         check_number(self.max_range, "SensorConfig.max_range", 0.0, MAX_SENSOR_RANGE, low_open=True)

@@ -70,6 +70,11 @@ class MCAPolicy:
             if not hasattr(base, attr):
                 raise ValueError(f"MCAPolicy.from_env needs an MCAWaypoint environment; {type(base).__name__} has no {attr}")
         cfg = config or MCAConfig(control_period=base.control_period)
+        sensors = getattr(base, "sensor_config", None)
+        if cls is MCAPolicy and sensors is not None and not sensors.map:  # no map: obstacles from the lidar
+            from baselines.mca_analytic.perception import LidarMCAPolicy
+
+            return LidarMCAPolicy(base.observation_layout, base.vehicle_params, cfg, use_velocities)
         return cls(base.observation_layout, base.vehicle_params, cfg, use_velocities)
 
     def _act_lists(self, ego: list, waypoint: list, obstacles: list, mask: list) -> tuple[float, float]:

@@ -353,10 +353,14 @@ class MCAWaypointVectorEnv(VectorEnv):
                 self.vehicle_params.radius, CLEARANCE_CAP, contacts.EVOLUTE_ITERATIONS, self._starts,
                 self._obs_low, self._obs_high, obs, clearance,
             )  # fmt: skip
-            return clearance, obs
-        geo = ObstacleGeometry(self.state, rows)
-        clearance = contacts.clearance(self.state, self.vehicle_params.radius, geo)
-        obs = observe(self.state, geo, self.observation_layout, self.relative_angles, self._obs_low, self._obs_high)
+        else:
+            geo = ObstacleGeometry(self.state, rows)
+            clearance = contacts.clearance(self.state, self.vehicle_params.radius, geo)
+            obs = observe(self.state, geo, self.observation_layout, self.relative_angles, self._obs_low, self._obs_high)
+        if not self.sensor_config.map:  # map off: zero obstacle rows and mask, the lidar stays
+            sl = self.observation_layout.slices
+            obs[:, sl["obstacles"]] = 0.0
+            obs[:, sl["obstacle_mask"]] = 0.0
         return clearance, obs
 
     def _base_info(self, rows, clearance: np.ndarray) -> dict[str, np.ndarray]:

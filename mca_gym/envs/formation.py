@@ -498,7 +498,7 @@ class FormationParallelEnv(RenderingMixin, ParallelEnv):
     # ------------------------------------------------------------------ observation
     def _observe(self) -> dict[str, Any]:
         world, ft = self.world, self.formation_task
-        k = self.sensor_config.n_obstacles
+        k = self.sensor_config.n_obstacles if self.sensor_config.map else 0  # map off: zero rows and mask
         dict_format = self.observation_format == "dict"
         out: dict[str, Any] = {}
         noise = self._disturbance

@@ -229,7 +229,8 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         flat = np.zeros(self.observation_layout.size, dtype=np.float32)
         noise = self._disturbance
         self.last_lidar = fill_waypoint_observation(
-            flat, self._slices, self.world, self.task, self.lidar, self.sensor_config.n_obstacles,
+            flat, self._slices, self.world, self.task, self.lidar,
+            self.sensor_config.n_obstacles if self.sensor_config.map else 0,  # map off: zero rows and mask
             None if noise is None else noise.obstacle_map(self.world),
         )
         if noise is not None:
