@@ -16,6 +16,7 @@ WAYPOINT_VARIANTS: dict[str, dict] = {
     "MCAWaypointDynamic-v0": {"difficulty": "dynamic"},
     "MCAWaypointOpen-v0": {"difficulty": "open"},
     "MCAWaypointCorridor-v0": {"difficulty": "corridor"},
+    "MCAWaypointDense-v0": {"difficulty": "dense"},
 }
 
 #: id -> keyword arguments of the variants with disturbances (:mod:`mca_gym.disturbances`). They

@@ -24,6 +24,7 @@ PINNED_TEST_LAYOUTS = {
     "cluttered": "7ea867c26e1c584dde70c5ce974617cf9cf1f3ebfe3d2700466f3b0d04ac7bd6",
     "corridor": "77699e64cd1700ccfc4bdaa212ce0b1e372ec90f2cf8d12d2db4f9da1c403ba3",
     "dynamic": "e867209859ec367a8b60a3489109b9f842778bef3a1c49140f6a9db85aaa986e",
+    "dense": "49a602c0594bcd6661d8df2ef46435a216c0ba9909d3f476adfc4328e961a636",
 }
 
 
@@ -48,7 +49,7 @@ def test_same_seed_same_layout_and_different_seeds_differ():
     assert generate_scenario(7, "cluttered") != generate_scenario(8, "cluttered")
 
 
-@pytest.mark.parametrize("difficulty", DIFFICULTIES)
+@pytest.mark.parametrize("difficulty", [d for d in DIFFICULTIES if d != "dense"])  # dense: tests/test_dense.py
 def test_layouts_are_feasible(difficulty):
     p = VehicleParams()
     for seed in list(range(40)) + suite_seeds("test")[:40]:

@@ -10,6 +10,11 @@ so a layout seed means the same layout on every machine. Difficulty levels:
   obstacles on the road that leave a wide side free.
 - ``dynamic``: like ``cluttered`` with fewer static ellipses, plus obstacles that cross the
   legs at walking speed.
+- ``dense``: the hard tier (:mod:`mca_gym.scenarios.dense`): many ellipses hugging a
+  guaranteed route, with gaps down to the vehicle's width plus a margin, obstacles behind
+  waypoints, and slow and fast obstacles crossing the route. Its feasibility guarantees are its
+  own (a collision-free route of width 2 R_R + 0.6 m through every waypoint, movers that can be
+  waited for), stated in that module; the guarantees below are those of the other four.
 
 Feasibility, for the vehicle's turning radius: legs turn by at most 60 degrees and are at
 least 12 m long; every obstacle keeps its bounding circle at least ``WAYPOINT_CLEARANCE`` from
@@ -28,13 +33,17 @@ import functools
 import hashlib
 import json
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mca_gym.scenarios.schema import DEFAULT_WAYPOINT_SPEED, Obstacle, Scenario
 from mca_gym.simulator.vehicle import VehicleParams
 
-DIFFICULTIES = ("open", "cluttered", "corridor", "dynamic")
+if TYPE_CHECKING:
+    from mca_gym.scenarios.dense import DenseLayout
+
+DIFFICULTIES = ("open", "cluttered", "corridor", "dynamic", "dense")
 
 SUITES: dict[str, range] = {
     "train": range(0, 1_000_000),
@@ -175,9 +184,26 @@ def generate_scenario(layout_seed: int, difficulty: str = "cluttered", params: V
     return _generate_cached(int(layout_seed), difficulty, params or VehicleParams())
 
 
+def _layout_rng(layout_seed: int, difficulty: str) -> np.random.Generator:
+    """The generator a layout is drawn from: one stream per (seed, difficulty)."""
+    return np.random.default_rng([int(layout_seed), DIFFICULTIES.index(difficulty)])
+
+
+@functools.lru_cache(maxsize=64)
+def dense_layout(layout_seed: int, params: VehicleParams | None = None) -> "DenseLayout":
+    """The dense layout of ``layout_seed`` with the route that proves it feasible
+    (:class:`mca_gym.scenarios.dense.DenseLayout`); its scenario is ``generate_scenario(seed, "dense")``."""
+    from mca_gym.scenarios.dense import generate_dense  # it builds on this module's helpers
+
+    seed = int(layout_seed)
+    return generate_dense(_layout_rng(seed, "dense"), params or VehicleParams(), f"dense-{seed}")
+
+
 @functools.lru_cache(maxsize=LAYOUT_CACHE_SIZE)
 def _generate_cached(layout_seed: int, difficulty: str, params: VehicleParams) -> Scenario:
-    rng = np.random.default_rng([int(layout_seed), DIFFICULTIES.index(difficulty)])
+    if difficulty == "dense":
+        return dense_layout(layout_seed, params).scenario
+    rng = _layout_rng(layout_seed, difficulty)
     n_wp = int(rng.integers(4, 7))
     start, pts = _waypoint_path(rng, n_wp)
     anchors = np.vstack([[start[0], start[1]], pts])
