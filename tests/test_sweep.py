@@ -230,9 +230,23 @@ def test_a_curve_gets_the_nominal_entry_at_the_nominal_level():
     (sweep,) = group_sweeps([*levels, nominal])
     assert [e["sweep"]["value"] for e in sweep.curves["mca"]] == [0.0, 0.1, 0.2]  # lidar_noise_std's default, 0
     assert sweep.curves["mca"][0]["name"] == "mca"
-    for other in ({"runs": [{"policy": "other"}]}, {"suite": {"name": "test", "seeds": [1]}}):  # not the same runs
+    for other in ({"runs": [{"policy": "other"}]}, {"suite": {"name": "test", "seeds": [1]}}):  # not the curve's runs
         (sweep,) = group_sweeps([*levels, {**nominal, **other}])
         assert [e["sweep"]["value"] for e in sweep.curves["mca"]] == [0.1, 0.2]
+
+
+def test_the_nominal_point_keeps_the_curves_runs_and_seeds_only():
+    runs, suite = [{"policy": "b"}], {"name": "test", "seeds": [1, 2]}
+    levels = [dict(_fake(f"p@lidar_noise_std={v}", v, 0.5), runs=runs, suite=suite) for v in (0.1, 0.2)]
+    metrics = {(r, s): {"success": float(r == 1 and s != 3)} for r in (0, 1) for s in (1, 2, 3)}
+    nominal = {"name": "p", "env_id": ENV, "runs": [{"policy": "a"}, {"policy": "b"}],
+               "suite": {"name": "test", "seeds": [1, 2, 3]}, "aggregates": {"success": {"mean": 0.333}},
+               "episodes": [{"run": r, "seed": s, "metrics": m} for (r, s), m in metrics.items()]}
+    (sweep,) = group_sweeps([*levels, nominal])
+    point = sweep.curves["p"][0]
+    assert point["sweep"]["value"] == 0.0 and [r["policy"] for r in point["runs"]] == ["b"]
+    assert [(e["run"], e["seed"]) for e in point["episodes"]] == [(0, 1), (0, 2)]
+    assert point["aggregates"]["success"]["mean"] == 1.0  # run b on seeds 1 and 2 only
 
 
 def test_render_draws_the_sweep_and_keeps_the_main_tables(time_entries, tmp_path, capsys):

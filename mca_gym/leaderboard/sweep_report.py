@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mca_gym.leaderboard.entry import safe_name
+from mca_gym.leaderboard.entry import compute_aggregates, safe_name
 from mca_gym.leaderboard.env_kwargs import label, parse_path, without_path
 from mca_gym.leaderboard.tables import Column
 
@@ -90,8 +90,8 @@ def group_sweeps(entries: Sequence[Mapping[str, Any]]) -> list[Sweep]:
     """The sweeps among ``entries``, by env, suite and setting.
 
     A curve without an entry at the disturbance's nominal level gets the nominal entry of the
-    same name (no env kwargs: the same env, all disturbances off) there, when that one played
-    the same runs on the same seeds (see :func:`_with_nominal`).
+    same name (no env kwargs: the same env, all disturbances off) there, when that one holds
+    the curve's runs on its seeds (see :func:`_with_nominal`).
     """
     groups: dict[tuple[str, str, str, str], dict[str, list[Mapping[str, Any]]]] = defaultdict(lambda: defaultdict(list))
     bases: dict[tuple[str, str, str, str], dict[str, Any]] = {}
@@ -125,18 +125,33 @@ def _with_nominal(
     """``entries`` plus a view of ``nominal`` at the disturbance's default level, if that fits.
 
     It fits when the sweep sets nothing else (``base`` empty), ``name`` is a disturbance with a
-    default, no entry of the curve is at that level, and the nominal entry played the same
-    run specs on the same seeds as the curve's entries.
+    default, no entry of the curve is at that level, and the nominal entry holds the curve's
+    runs (the same specs) on the curve's seeds. The view keeps those episodes only, with their
+    aggregates recomputed (:func:`~mca_gym.leaderboard.entry.compute_aggregates`): the
+    episodes are deterministic, so these are the numbers the curve's runs give there.
     """
     default = _disturbance_default(name) if "." not in name else None
     if nominal is None or base or default is None or any(_order(level(e)) == default for e in entries):
         return entries
-    runs = [[r["policy"] for r in e["runs"]] for e in entries]
-    seeds = [e["suite"].get("seeds") for e in entries]
-    if any(r != [x["policy"] for x in nominal["runs"]] for r in runs) or any(s != nominal["suite"].get("seeds") for s in seeds):
+    runs = [r["policy"] for r in entries[0]["runs"]]
+    seeds = [int(s) for s in entries[0]["suite"]["seeds"]]
+    if any([r["policy"] for r in e["runs"]] != runs or [int(s) for s in e["suite"]["seeds"]] != seeds for e in entries):
         return entries
-    value = type(level(entries[0]))(default) if not isinstance(level(entries[0]), bool) else bool(default)
-    return [*entries, {**nominal, "sweep": {"name": name, "value": value}, "_nominal_view": True}]
+    specs = [r["policy"] for r in nominal["runs"]]
+    if any(specs.count(r) != 1 for r in runs) or not set(seeds) <= {int(s) for s in nominal["suite"]["seeds"]}:
+        return entries
+    view = dict(nominal)
+    if specs != runs or [int(s) for s in nominal["suite"]["seeds"]] != seeds:
+        index = {specs.index(r): i for i, r in enumerate(runs)}
+        by_pair = {(int(ep["run"]), int(ep["seed"])): ep for ep in nominal["episodes"]}
+        if any((j, s) not in by_pair for j in index for s in seeds):
+            return entries
+        episodes = [{**by_pair[(j, s)], "run": i} for j, i in sorted(index.items(), key=lambda kv: kv[1]) for s in seeds]
+        aggregates, aggregation = compute_aggregates(episodes, len(runs))
+        view.update(runs=[nominal["runs"][j] for j in sorted(index, key=index.get)], episodes=episodes,
+                    aggregates=aggregates, aggregation=aggregation, suite=entries[0]["suite"])
+    value = bool(default) if isinstance(level(entries[0]), bool) else type(level(entries[0]))(default)
+    return [*entries, {**view, "sweep": {"name": name, "value": value}, "_nominal_view": True}]
 
 
 def nominal_level(name: str, levels: Sequence[Any]) -> Any:
