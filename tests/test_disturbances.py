@@ -449,3 +449,29 @@ def test_noisy_formation_passes_the_pettingzoo_parallel_api_test():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         parallel_api_test(env, num_cycles=60)
+
+
+def test_readme_table_lists_every_key_and_the_default_levels():
+    import dataclasses
+    from pathlib import Path
+
+    from mca_gym.disturbances import NOISY_FORMATION
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = readme.index("### Disturbances")
+    section = readme[start : readme.index("\n#", start + 1)]
+    rows = [line.split("|")[1:-1] for line in section.splitlines() if line.startswith("| `")]
+    listed = {}
+    for cells in rows:
+        for key in cells[0].replace("`", "").split(","):
+            listed[key.strip()] = cells[3].strip()
+    fields = {f.name: f.default for f in dataclasses.fields(Disturbances)}
+    assert set(listed) == set(fields)
+    for name, shown in listed.items():
+        level = getattr(NOISY_FORMATION, name)
+        if shown == "-":
+            assert level is None
+        elif isinstance(level, bool):
+            assert shown == str(level).lower()
+        else:
+            assert float(shown) == level, name
