@@ -162,11 +162,9 @@ def test_each_reaches_a_waypoint_in_an_empty_scenario(cls):
     assert info["is_success"] and not info["collision"]
 
 
-@pytest.mark.parametrize("cls", POLICIES)
-def test_predict_is_finite_on_random_and_singular_observations(cls):
-    env = gym.make("MCAWaypoint-v0")
-    flat_env = gym.make("MCAWaypoint-v0", observation_format="flat")
-    policy = cls.from_env(env)
+def odd_observations(env, n_random: int = 5) -> list[dict]:
+    """Random observations, then singular ones: all zero (no obstacle), an obstacle on the
+    vehicle, the waypoint at the vehicle with every lidar ray at 0.5 m."""
     layout = env.unwrapped.observation_layout
     space = env.observation_space
     space.seed(3)
@@ -175,7 +173,16 @@ def test_predict_is_finite_on_random_and_singular_observations(cls):
     on_top["obstacles"][0] = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0]
     on_top["obstacle_mask"][0] = 1.0
     at_wp = {**zero, "waypoint": np.array([0, 0, 1, 0, 0], np.float32), "lidar": np.full(layout.n_rays, 0.5, np.float32)}
-    cases = [space.sample() for _ in range(5)] + [zero, on_top, at_wp]
+    return [space.sample() for _ in range(n_random)] + [zero, on_top, at_wp]
+
+
+@pytest.mark.parametrize("cls", POLICIES)
+def test_predict_is_finite_on_random_and_singular_observations(cls):
+    env = gym.make("MCAWaypoint-v0")
+    flat_env = gym.make("MCAWaypoint-v0", observation_format="flat")
+    policy = cls.from_env(env)
+    layout = env.unwrapped.observation_layout
+    cases = odd_observations(env)
     for obs in cases:
         action, state = policy.predict(obs)
         assert action.shape == (2,) and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1.0) and state is None

@@ -82,5 +82,9 @@ def test_setup_installs_with_the_constraints_and_ci_runs_the_extras_tests():
     test_command = "bash scripts/setup.sh && .venv/bin/python -m pytest -q"
     assert test_command in readme and test_command in ci
     after = ci[ci.index(test_command) + 1 :]
-    assert any("MCA_EXTRAS=ray,video,fast bash scripts/setup.sh" in line for line in after)
-    assert any("pytest" in line and "tests/test_ray.py" in line and "tests/test_video.py" in line for line in after)
+    installs = [re.search(r"MCA_EXTRAS=(\S+) bash scripts/setup.sh", line) for line in after]
+    extras = {name for m in installs if m for name in m.group(1).split(",")}
+    assert {"ray", "video", "fast", "mpc"} <= extras, extras
+    runs = " ".join(line for line in after if "pytest" in line)
+    for test_file in ("tests/test_ray.py", "tests/test_video.py", "tests/test_mpc.py", "tests/test_shipped_entries.py"):
+        assert test_file in runs, test_file

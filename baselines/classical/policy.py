@@ -52,7 +52,10 @@ class ClassicalPolicy:
 
     def act(self, view: EgoView) -> tuple[float, float]:
         """Normalized action for one decoded observation."""
-        v, gamma = self.command(view)
+        return self.to_action(*self.command(view), view)
+
+    def to_action(self, v: float, gamma: float, view: EgoView) -> tuple[float, float]:
+        """The normalized action of a command (v, gamma), saturated and rate-limited from the view's inputs."""
         v, gamma = saturate_and_rate_limit(v, gamma, view.speed, view.steering, self.params, self.control_period)
         return command_to_action(v, gamma, self.params)
 

@@ -3,7 +3,7 @@
 Only the observation is read (the Dict or the flat form, laid out by the env's
 :class:`~mca_gym.tasks.observation.ObservationLayout`); everything is in the ego frame: the vehicle
 at the origin heading along +x. The obstacle rows give the ellipses (x, y, a, b, Omega), with
-Omega recovered from the doubled angle; padding rows (mask 0) are dropped. Lidar returns
+Omega recovered from the doubled angle, and their velocities; padding rows (mask 0) are dropped. Lidar returns
 shorter than the sensor's range become points (x, y) where a ray met something (an ellipse or
 a wall); rays that saw nothing are dropped.
 """
@@ -11,7 +11,7 @@ a wall); rays that saw nothing are dropped.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -37,6 +37,8 @@ class EgoView:
     """(n, 5) rows (x, y, a, b, Omega) of the real obstacles."""
     lidar_points: np.ndarray
     """(m, 2) points where a ray met something within the sensor's range."""
+    ellipse_velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(n, 2) velocities (vx, vy) in m/s of the rows of :attr:`ellipses`; empty: all static."""
 
 
 def _waypoint(row: np.ndarray) -> tuple[float, float, float, float]:
@@ -64,6 +66,7 @@ def decode_one(fields: Mapping[str, np.ndarray], layout: ObservationLayout) -> E
         is_final=bool(np.asarray(fields["is_final"]).ravel()[0] > 0.5),
         ellipses=ellipses,
         lidar_points=points,
+        ellipse_velocities=real[:, 6:8].copy(),
     )
 
 

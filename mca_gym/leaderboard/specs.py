@@ -10,7 +10,8 @@ Five forms:
     its factory ``baselines.mca_analytic.cognitive:mca_cognitive``; see :data:`ALIASES`. It is
     not the reference.
 ``classical:NAME``
-    A classical controller of :mod:`baselines.classical` (``dwa``, ``apf``, ``pure_pursuit``),
+    A classical controller of :mod:`baselines.classical` (``dwa``, ``apf``, ``pure_pursuit``,
+    ``mpc``, the last with the ``mpc`` extra),
     an alias for its factory, e.g. ``baselines.classical:dwa``; see :data:`CLASSICAL`.
 ``sb3:ALGO:PATH.zip``
     A stable-baselines3 (or sb3-contrib) checkpoint, loaded with ``ALGO.load(PATH,
@@ -53,7 +54,7 @@ _IMPORT_RE = re.compile(rf"^{_IDENT}(\.{_IDENT})*:{_IDENT}(\.{_IDENT})*$")
 _SB3_MODULES = ("stable_baselines3", "sb3_contrib")
 
 #: The ``classical:NAME`` specs and the factories they stand for.
-CLASSICAL = {name: f"baselines.classical:{name}" for name in ("dwa", "apf", "pure_pursuit")}
+CLASSICAL = {name: f"baselines.classical:{name}" for name in ("dwa", "apf", "pure_pursuit", "mpc")}
 
 #: Other named policies (the spec is also the entry's default name) and the factories they stand for.
 ALIASES = {"mca-cognitive": "baselines.mca_analytic.cognitive:mca_cognitive"}
