@@ -223,6 +223,14 @@ def test_breaking_point_is_the_first_level_from_nominal_below_90_percent():
     assert breaking_points(two_sided, 1.0) == [1.5, 0.8]
 
 
+def test_nominal_level_is_the_disturbance_default_in_the_levels_type():
+    from mca_gym.leaderboard.sweep_report import nominal_level
+
+    assert nominal_level("actuator_delay_steps", [1, 2]) == 0 and type(nominal_level("actuator_delay_steps", [1, 2])) is int
+    assert nominal_level("wheelbase_scale", [1.5, 2.0]) == 1.0
+    assert nominal_level("sensors.max_range", [10, 6]) == 6  # no default known: the smallest level
+
+
 def test_a_curve_gets_the_nominal_entry_at_the_nominal_level():
     runs, suite = [{"policy": "mca"}], {"name": "test", "seeds": [1, 2]}
     levels = [dict(_fake(f"mca@lidar_noise_std={v}", v, 1.0), runs=runs, suite=suite) for v in (0.1, 0.2)]

@@ -158,7 +158,9 @@ def nominal_level(name: str, levels: Sequence[Any]) -> Any:
     """The setting's nominal level: the default of a disturbance of :mod:`mca_gym.disturbances`
     where that module defines it (a dataclass field default), else the smallest level."""
     default = _disturbance_default(name)
-    return default if default is not None else min(levels, key=_order)
+    if default is None:
+        return min(levels, key=_order)
+    return type(levels[0])(default) if levels and not isinstance(levels[0], bool) else default
 
 
 def _disturbance_default(name: str) -> float | None:
