@@ -9,7 +9,7 @@ from PIL import Image
 
 import mca_gym  # noqa: F401  (registers the environments)
 from mca_gym.envs import formation_v0
-from mca_gym.envs.rendering import Camera, RenderConfig, layout_extent, save_gif
+from mca_gym.envs.rendering import Camera, RenderConfig, layout_extent, save_gif, save_trajectory_png
 
 BACKGROUND = np.array((245, 245, 240))
 VEHICLE = np.array((200, 40, 40))
@@ -118,3 +118,27 @@ def test_save_gif_rejects_bad_input(tmp_path, frames, fps, match):
     with pytest.raises(ValueError, match=match):
         save_gif(frames, tmp_path / "x.gif", fps=fps)
     assert not (tmp_path / "x.gif").exists()
+
+
+def test_save_trajectory_png_frames_the_extent_it_is_given(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    limits = []
+    real_savefig = matplotlib.figure.Figure.savefig
+
+    def savefig(fig, *args, **kwargs):
+        limits.append((fig.axes[0].get_xlim(), fig.axes[0].get_ylim()))
+        return real_savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    env = gym.make("MCAWaypoint-v0")
+    env.reset(seed=0)
+    scenario, path = env.unwrapped.scenario, tmp_path / "t.png"
+    trajectory = np.array([scenario.start[:2], scenario.waypoints[0][:2]])
+    save_trajectory_png(scenario, [trajectory], str(path), extent=((-3.0, 5.0), (-2.0, 6.0)))
+    save_trajectory_png(scenario, [trajectory], str(path))
+    assert path.stat().st_size > 0
+    assert limits[0] == ((-3.0, 5.0), (-2.0, 6.0))
+    (x_lo, x_hi), _ = limits[1]  # by default everything: the walls too
+    walls = np.array(scenario.walls)
+    assert x_lo <= walls[..., 0].min() and x_hi >= walls[..., 0].max()

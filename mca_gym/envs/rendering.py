@@ -299,10 +299,12 @@ def save_trajectory_png(
     labels: Sequence[str] | None = None,
     vehicle_radius: float | None = None,
     title: str | None = None,
+    extent: tuple[tuple[float, float], tuple[float, float]] | None = None,
 ) -> None:
     """Plot a scenario and one or more (N, 2+) trajectories of (x, y, ...) to a PNG file.
 
-    Draws obstacles, walls, waypoints with their E_dis circles and Y axes, and each trajectory.
+    Draws obstacles, walls, waypoints with their E_dis circles and Y axes, and each trajectory;
+    ``extent`` ((x_lo, x_hi), (y_lo, y_hi)) in m frames a part of it (default: everything).
     """
     import matplotlib
 
@@ -339,6 +341,9 @@ def save_trajectory_png(
     for k, traj in enumerate(trajectories):
         traj = np.asarray(traj)
         ax.plot(traj[:, 0], traj[:, 1], lw=1.6, label=None if labels is None else labels[k])
+    if extent is not None:
+        ax.set_xlim(*extent[0])
+        ax.set_ylim(*extent[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")

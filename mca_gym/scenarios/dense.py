@@ -218,12 +218,13 @@ def _ellipse_distances(points: np.ndarray, ob: Obstacle) -> np.ndarray:
     return np.maximum(point_ellipse_distance(lx, ly, a, b), 0.0)
 
 
-def _route_clearance(route: np.ndarray, ob: Obstacle, need: float) -> float:
-    """Least distance from the route samples to the ellipse, looked for only within ``need`` (else need)."""
-    near = np.hypot(*(route - ob.center).T) - max(ob.axes) < need
-    if not near.any():
-        return need
-    return float(_ellipse_distances(route[near], ob).min())
+def _clear_of(points: np.ndarray, ob: Obstacle, need: float) -> bool:
+    """Whether every point lies at least ``need`` from the obstacle's ellipse (exact distances)."""
+    centre = np.hypot(*(points - ob.center).T)
+    if centre.min() - min(ob.axes) < need:  # the ellipse holds the disc of radius b: surely too near
+        return False
+    near = centre - max(ob.axes) < need  # only these can be nearer than need
+    return not near.any() or float(_ellipse_distances(points[near], ob).min()) >= need
 
 
 def _boundary(ob: Obstacle, n: int = 256) -> tuple[np.ndarray, float]:
@@ -265,7 +266,7 @@ class _Placer:
             return False
         if math.dist(ob.center, self.route[0]) - max(ob.axes) < START_CLEARANCE:
             return False
-        if _route_clearance(self.keep_clear, ob, self.need(ob)) < self.need(ob):
+        if not _clear_of(self.keep_clear, ob, self.need(ob)):
             return False
         gap = self.width + simulated_excess(ob.axes) + 0.01
         return all(_ellipse_gap_at_least(ob, other, gap + simulated_excess(other.axes)) for other in self.obstacles)
@@ -292,12 +293,12 @@ class _Placer:
 
         need = self.width / 2.0 + slack
         lo, hi = 0.0, max(a, b) + need + 1.0
-        if _route_clearance(self.keep_clear, at(hi), self.need(at(hi)) + slack) < self.need(at(hi)) + slack:
+        if not _clear_of(self.keep_clear, at(hi), self.need(at(hi)) + slack):
             return False
         for _ in range(14):  # bisection on the slide: clearance grows with the distance
             mid = 0.5 * (lo + hi)
             ob = at(mid)
-            if _route_clearance(self.keep_clear, ob, self.need(ob) + slack) >= self.need(ob) + slack:
+            if _clear_of(self.keep_clear, ob, self.need(ob) + slack):
                 hi = mid
             else:
                 lo = mid
