@@ -86,7 +86,10 @@ def main(argv: list[str] | None = None) -> int:
             for index, pose in replanning_starts(path):
                 _, dt = timed_plan(clock, pose, waypoints[index:], obstacles, walls, params, config)
                 replan.append(dt)
-        print(f"{env_id}: plan found on {found}/{len(seeds)} layouts; median {np.median(candidates or [0]):.0f} candidates")
+        print(
+            f"{env_id}: plan found on {found}/{len(seeds)} layouts; candidates simulated: median "
+            f"{np.median(candidates or [0]):.0f}, most {max(candidates or [0])} (max_candidates {config.max_candidates})"
+        )
         print(f"  per episode:    {summary(episode)}")
         print(f"  per replanning: {summary(replan)} ({len(replan)} replans from the waypoint switches)")
     return 0

@@ -40,6 +40,7 @@ def test_two_obstacles_with_one_side_blocked_take_the_only_valid_sequence():
     bad = [(c.choice.obstacle, c.choice.r) for c in path.candidates if not c.valid]
     assert (0, 1) in bad and (1, -1) in bad
     assert all(c.outcome == "collision" for c in path.candidates if not c.valid)
+    assert all((c.x[0], c.y[0]) == (0.0, 0.0) for c in path.candidates if c.depth == 1)  # from the branch point
     # the path goes south of A and north of B
     at_a = np.argmin(abs(path.x - 10.0))
     at_b = np.argmin(abs(path.x - 30.0))
@@ -163,6 +164,7 @@ def test_bad_config_raises_naming_the_field(kwargs, field):
         ({"start_pose": (0.0, 0.0)}, "start_pose"),
         ({"waypoints": []}, "waypoints"),
         ({"waypoints": [(1.0, 2.0, 3.0, 4.0)]}, "waypoints"),
+        ({"waypoints": [(10.0, 2.0, -1.0)]}, "waypoints"),
         ({"obstacles": [(1.0, 2.0, 3.0)]}, "obstacles"),
         ({"obstacles": [(10.0, 0.0, 0.0, 1.0, 0.0)]}, "obstacles"),
         ({"walls_or_arena": (1.0, 1.0, 0.0, 0.0)}, "walls_or_arena"),

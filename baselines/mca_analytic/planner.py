@@ -403,6 +403,8 @@ def plan_path(
     wp_rows = _rows(wp, 3, "waypoints")
     if not wp_rows:
         raise ValueError("plan_path waypoints must hold at least one waypoint")
+    if any(row[2] < 0.0 for row in wp_rows):
+        raise ValueError("plan_path waypoints set-point speeds v_T must be >= 0")
     obs = []
     for i, (h, k, a, b, om) in enumerate(_rows(obstacles, 5, "obstacles")):
         if not (a > 0.0 and b > 0.0):
@@ -435,7 +437,7 @@ def plan_path(
                 if child.outcome == "branch" and depth == config.max_depth:
                     child.outcome = "depth"
                 valid = child.outcome in ("branch", "complete")
-                xy = np.array([row[:2] for row in child.samples]).reshape(-1, 2)
+                xy = np.array([parent.state[:2]] + [row[:2] for row in child.samples])  # from the branch point
                 candidates.append(Candidate(choice, depth, xy[:, 0], xy[:, 1], valid, child.outcome, _cost(child, world)))
                 if child.outcome == "complete":
                     if best is None or _cost(child, world) < _cost(best, world):
