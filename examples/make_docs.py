@@ -4,8 +4,9 @@
 
 Runs ``examples/mca_figures.py`` (Fig. 3 phase portraits, Fig. 12-like run),
 ``examples/formation_figure.py`` (Fig. 15-like run), ``examples/pelc_figures.py`` (Fig. 5-like
-PELC shapes, Fig. 4-like global plan) and ``examples/env_gifs.py`` (the README's
-GIFs and the rendered frame), each in its own process, as a user would. ``--fast`` makes the
+PELC shapes, Fig. 4-like global plan), ``examples/env_gifs.py`` (the README's
+GIFs and the rendered frame) and ``examples/dense_failures.py`` (two failures of the MCA on the
+dense tier), each in its own process, as a user would. ``--fast`` makes the
 GIFs and the frame from a few steps at a small size, to check that the command works; the figures
 are always made in full (they take seconds). Rerun it whenever the analytic policies change.
 """
@@ -19,6 +20,9 @@ import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+DENSE_FAILURES = (1_000_002, 1_000_023)
+"""Validation layouts of MCAWaypointDense-v0 whose failures docs/dense_failure_1.png and _2.png
+show (an obstacle behind a waypoint, a slow mover)."""
 
 
 def commands(out: str, fast: bool) -> list[list[str]]:
@@ -29,6 +33,7 @@ def commands(out: str, fast: bool) -> list[list[str]]:
         [py, os.path.join(HERE, "formation_figure.py"), "--out", os.path.join(out, "formation_fig15.png")],
         [py, os.path.join(HERE, "pelc_figures.py"), "--out", out],
         [py, os.path.join(HERE, "env_gifs.py"), "--out", out, *(["--fast"] if fast else [])],
+        [py, os.path.join(HERE, "dense_failures.py"), "--draw", ",".join(map(str, DENSE_FAILURES)), "--pictures", out],
     ]
 
 

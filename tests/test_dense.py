@@ -204,3 +204,18 @@ def test_native_vector_env_loads_dense_layouts():
     n_obs = [len(generate_scenario(s, "dense").obstacles) for s in seeds]
     assert state.n_obstacle_slots >= max(n_obs)
     assert state.ob_valid.sum(axis=1).tolist() == n_obs
+
+
+def test_failure_analysis_counts_every_episode(capsys, monkeypatch):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "dense_failures.py"
+    spec = importlib.util.spec_from_file_location("dense_failures", path)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(__import__("sys").modules, "dense_failures", module)  # its dataclass looks itself up there
+    spec.loader.exec_module(module)
+    assert module.main(["--suite", "train", "--episodes", "3"]) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    counts = [int(part.split()[-1]) for part in head.split(": ", 1)[1].split(", ")]
+    assert head.startswith("MCAWaypointDense-v0, train suite, 3 layouts") and sum(counts) == 3

@@ -77,7 +77,9 @@ def test_one_command_makes_every_picture_in_docs(tmp_path):
     assert all((out / name).stat().st_size > 0 for name in made)
 
 
-@pytest.mark.parametrize("script", ["mca_figures.py", "formation_figure.py", "pelc_figures.py", "env_gifs.py", "make_docs.py"])
+@pytest.mark.parametrize(
+    "script", ["mca_figures.py", "formation_figure.py", "pelc_figures.py", "env_gifs.py", "make_docs.py", "dense_failures.py"]
+)
 def test_example_scripts_answer_help(script):
     run = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--help"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0 and "usage" in run.stdout
