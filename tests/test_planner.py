@@ -113,6 +113,24 @@ def test_waypoint_index_follows_algorithm_1():
     assert np.array_equal(path2.x, path.x)
 
 
+def test_a_gate_narrower_than_two_wide_pelcs_takes_the_tighter_margin():
+    # a 3.1 m gate between two circles (walls close the way round them): with the PELC at
+    # R_R + 0.6 m from one border the car's circle comes within 3.1 - 2.4 - 0.6 = 0.1 m of the
+    # other, below the 0.3 m clearance margin; at R_R + 0.3 m it keeps 0.4 m
+    obstacles = [(15.0, 2.55, 1.0, 1.0, 0.0), (15.0, -2.55, 1.0, 1.0, 0.0)]
+    walls = [((10.0, 5.3), (20.0, 5.3)), ((10.0, -5.3), (20.0, -5.3))]
+    args = ((0.0, 0.0, 0.0), [(30.0, 0.0, 0.0)], obstacles, walls, PARAMS)
+    assert plan_path(*args, UNTIMED) is None
+    path = plan_path(*args, PlannerConfig(margins=(0.6, 0.3), time_budget=600.0))
+    assert path is not None and PARAMS.radius + 0.3 in [c.offset for c in path.sequence]
+    tight = sum(c.offset != PARAMS.radius + 0.6 for c in path.sequence)
+    # cost = length + curvature_weight * integral of c^2 ds + margin_penalty per tight decision
+    ds = path.speed[1:] * UNTIMED.mca.control_period
+    assert path.cost == pytest.approx(np.sum(ds) + 1.0 * np.sum(path.curvature[1:] ** 2 * ds) + 2.0 * tight)
+    for x, y in zip(path.x, path.y):
+        assert min(point_ellipse_distance(x, y, o[:2], o[2:4], o[4]) for o in obstacles) - PARAMS.radius >= 0.3
+
+
 def test_search_bounds():
     assert _two(PlannerConfig(max_depth=1, time_budget=600.0)) is None  # two decisions needed
     assert _two(PlannerConfig(max_depth=2, time_budget=600.0)) is not None
@@ -141,6 +159,7 @@ def test_arena_box_is_respected():
         ({"margins": [0.6]}, "margins"),
         ({"margins": (0.6, -1.0)}, r"margins\[1\]"),
         ({"clearance_margin": -0.1}, "clearance_margin"),
+        ({"margin_penalty": -1.0}, "margin_penalty"),
         ({"curvature_weight": math.nan}, "curvature_weight"),
         ({"max_depth": -1}, "max_depth"),
         ({"max_depth": 2.0}, "max_depth"),

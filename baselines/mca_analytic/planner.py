@@ -28,7 +28,8 @@ hindering obstacles", with invalid PELCs discarded (the "+" paths of Fig. 4). He
    is only a guard against a pathological scene, set well above what the shipped layouts need
    (benchmarks/bench_planning.py), since a plan cut by it depends on the machine's load.
 
-Cost of a path: its length L plus ``curvature_weight`` times the integral of c^2 ds. The
+Cost of a path: its length L plus ``curvature_weight`` times the integral of c^2 ds (plus
+``margin_penalty`` per decision on a margin other than the first, where several are given). The
 curvature term ranks two paths of nearly the same length by how hard they turn (a quarter turn at
 the minimum turning radius 2.34 m adds 0.67 m at the default 1 m^2), which is what the
 benchmark's smoothness metric (RMS steering rate) sees; 0 gives the shortest path alone.
@@ -71,7 +72,11 @@ class PlannerConfig:
     margins: tuple[float, ...] = (0.6,)
     """Margins in m added to R_R to give the PELC offsets the search branches over (each with
     r = +-1). The first one also sizes the ellipse of influence of the hindering test (R_R +
-    margin, as the reactive MCA's ``MCAConfig.margin``)."""
+    margin, as the reactive MCA's ``MCAConfig.margin``); the others (e.g. a tighter one for
+    gaps narrower than two first-margin PELCs) cost ``margin_penalty`` per use."""
+    margin_penalty: float = 2.0
+    """Cost in m added for each decision that uses a margin other than the first: a tighter
+    PELC is taken only where it saves more than this or where the first margin fails."""
     clearance_margin: float = 0.3
     """Least clearance in m between the vehicle's circle and any obstacle ellipse or wall along a
     valid candidate."""
@@ -101,7 +106,7 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.margins must be a non-empty tuple of distances, got {self.margins!r}")
         for i, m in enumerate(self.margins):
             check_number(m, f"PlannerConfig.margins[{i}]", 0.0)
-        require_non_negative("PlannerConfig", self, ("clearance_margin", "curvature_weight"))
+        require_non_negative("PlannerConfig", self, ("clearance_margin", "curvature_weight", "margin_penalty"))
         require_positive("PlannerConfig", self, ("time_budget", "e_dis", "e_angle"))
         check_integer(self.max_depth, "PlannerConfig.max_depth", 0, 10_000)
         check_integer(self.max_branching, "PlannerConfig.max_branching", 1, 10_000)
@@ -215,6 +220,7 @@ class _Node:
     state: tuple  # (x, y, theta, v, gamma, waypoint index)
     length: float
     bend: float  # integral of c^2 ds
+    penalty: float = 0.0  # margin_penalty times the decisions off the first margin
     outcome: str = "branch"
     pending: tuple[int, int] | None = None  # (obstacle, waypoint index) awaiting a decision
 
@@ -340,7 +346,7 @@ def _to_go(node: _Node, world: _World) -> float:
 
 
 def _cost(node: _Node, world: _World) -> float:
-    return node.length + world.config.curvature_weight * node.bend
+    return node.length + world.config.curvature_weight * node.bend + node.penalty
 
 
 def _choices(node: _Node, world: _World) -> list[Choice]:
@@ -433,7 +439,10 @@ def plan_path(
                     break
                 decisions = dict(parent.decisions)
                 decisions[(choice.obstacle, choice.waypoint_index)] = (choice.r, choice.offset)
-                child = _simulate(_Node(parent, choice, depth, decisions, [], parent.state, parent.length, parent.bend), world)
+                penalty = parent.penalty + (config.margin_penalty if choice.offset != params.radius + config.margins[0] else 0.0)
+                child = _simulate(
+                    _Node(parent, choice, depth, decisions, [], parent.state, parent.length, parent.bend, penalty=penalty), world
+                )
                 if child.outcome == "branch" and depth == config.max_depth:
                     child.outcome = "depth"
                 valid = child.outcome in ("branch", "complete")
