@@ -261,7 +261,7 @@ def test_blocked_path_is_replanned_with_the_obstacle():
     obs, _ = env.reset(seed=2, options={"layout_seed": 2})
     policy.predict(obs)
     # the premise: the straight way of layout 2 runs through an obstacle (the cluttered tier puts some on the legs)
-    assert len(policy._blockers(policy._update_map(policy._fields(obs)))) == 1
+    assert len(policy._blockers(policy._update_map(policy._fields(obs)), np.zeros((0, 2, 2)))[0]) == 1
     for _ in range(60):
         action, _ = policy.predict(obs)
         obs, _, terminated, truncated, _ = env.step(action)

@@ -39,15 +39,16 @@ MCA's final approach (stiff gains, stop on the target) drives.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from baselines.mca_analytic.control_law import control_with_errors, recovery_control
-from baselines.mca_analytic.frenet import FrenetFollower, PathPoint, lookahead_speed
+from baselines.mca_analytic.control_law import Gains, control_with_errors, recovery_control
+from baselines.mca_analytic.frenet import FrenetFollower, PathSamples, lookahead_speed, point_at, steering_rate_speeds
+from baselines.mca_analytic.perception.clustering import scan_points, segment, split_walls
 from baselines.mca_analytic.policy import MCAPolicy
-from baselines.mca_analytic.selection import EGO_POSE, MCAConfig, saturate_and_rate_limit
+from baselines.mca_analytic.selection import EGO_POSE, TRACKING_GAINS, MCAConfig, saturate_and_rate_limit
 from mca_gym.simulator.geometry import wrap_angle
 from mca_gym.simulator.vehicle import VehicleParams, command_to_action
 from mca_gym.tasks.observation import ObservationLayout
@@ -87,14 +88,30 @@ class CognitiveConfig:
     """Jump in m of the pose, as computed from the current waypoint, that reveals a switch."""
     retry_period: int = 10
     """Steps between two planning attempts while the reactive MCA drives."""
+    gains: Gains = field(default_factory=lambda: TRACKING_GAINS)
+    """K of eq. 8-13 for tracking the Frenet set-point."""
+    steering_rate_cap: float = math.inf
+    """rad/s: the plan's speeds are lowered where following its steering profile would turn the
+    wheel faster (:func:`~baselines.mca_analytic.frenet.steering_rate_speeds`); inf keeps them."""
+    min_speed: float = 0.8
+    """m/s: the lowest speed that cap may ask (never above the planned speed)."""
+    brake: float = 0.5
+    """m/s^2: deceleration allowed when braking to the cap ahead."""
+    preview: float = 0.3
+    """s: the path curvature c_T fed to the law is read this far ahead (at the measured speed),
+    for the lag of the rate-limited steering. Tuned on 20 validation layouts of MCAWaypoint-v0
+    (RMS steering rate, mean; reactive MCA 0.245 rad/s): 0 gave 0.271, 0.2 0.220 (softer gains),
+    0.3 0.211, 0.4 0.214, 0.5 0.224, with the same time and least clearance as the reactive MCA."""
 
     def __post_init__(self) -> None:
-        require_non_negative("CognitiveConfig", self, ("lookahead",))
+        require_non_negative("CognitiveConfig", self, ("lookahead", "preview"))
         require_positive(
             "CognitiveConfig", self,
-            ("search_length", "check_period", "check_horizon", "check_margin", "max_lateral",
+            ("search_length", "min_speed", "brake", "check_period", "check_horizon", "check_margin", "max_lateral",
              "switch_tolerance", "retry_period"),
         )
+        if not self.steering_rate_cap > 0.0:  # math.inf allowed: the planned speeds
+            raise ValueError(f"CognitiveConfig.steering_rate_cap must be positive (math.inf allowed), got {self.steering_rate_cap!r}")
         for name in ("check_period", "retry_period"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValueError(f"CognitiveConfig.{name} must be an integer number of steps, got {getattr(self, name)!r}")
@@ -167,6 +184,49 @@ def blocking_rows(
     return np.nonzero(np.any(u * u + w * w < 1.0, axis=1))[0]
 
 
+def scan_walls(ranges: Sequence[float], max_range: float, pose: Pose) -> np.ndarray:
+    """(m, 2, 2) wall segments of one lidar scan, in the anchored frame of ``pose``.
+
+    The obstacle map has no walls; the lidar sees them. The scan's points are clustered and
+    their collinear runs taken as wall points as by the lidar perception
+    (:func:`~baselines.mca_analytic.perception.clustering.segment`, ``split_walls``); two wall
+    points of neighbouring rays in one cluster make a segment.
+    """
+    n = len(ranges)
+    angles = -math.pi + 2.0 * math.pi * np.arange(n) / n  # ray k at heading -pi + 2 pi k / n
+    points, rays = scan_points(np.asarray(ranges, dtype=float), angles, max_range)
+    segments = []
+    for cluster in segment(points, rays, n):
+        _, wall = split_walls(points, cluster)
+        on_wall = set(wall.tolist())
+        order = cluster.tolist()
+        for i, j in zip(order[:-1], order[1:]):
+            if i in on_wall and j in on_wall:
+                segments.append((points[i], points[j]))
+    if not segments:
+        return np.zeros((0, 2, 2))
+    ego = np.asarray(segments, dtype=float)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    out = np.empty_like(ego)
+    out[..., 0] = pose[0] + c * ego[..., 0] - s * ego[..., 1]
+    out[..., 1] = pose[1] + s * ego[..., 0] + c * ego[..., 1]
+    return out
+
+
+def near_walls(xs: np.ndarray, ys: np.ndarray, walls: np.ndarray, reach: float) -> bool:
+    """Whether a path sample comes within ``reach`` of a wall segment (closed form per segment)."""
+    if len(walls) == 0 or len(xs) == 0:
+        return False
+    p, q = walls[:, 0, :], walls[:, 1, :]
+    u = q - p
+    den = np.maximum(np.sum(u * u, axis=1), 1e-12)
+    dx = xs[:, None] - p[None, :, 0]
+    dy = ys[:, None] - p[None, :, 1]
+    t = np.clip((dx * u[None, :, 0] + dy * u[None, :, 1]) / den[None, :], 0.0, 1.0)
+    ex, ey = dx - t * u[None, :, 0], dy - t * u[None, :, 1]
+    return bool(np.any(ex * ex + ey * ey < reach * reach))
+
+
 # ------------------------------------------------------------------------ the policy
 class CognitiveMCAPolicy(MCAPolicy):
     """The cognitive MCA for MCAWaypoint: one observation at a time, state kept per episode.
@@ -234,6 +294,7 @@ class CognitiveMCAPolicy(MCAPolicy):
         self.static_map: list[np.ndarray] = []
         self.follower: FrenetFollower | None = None
         self.path: Any = None
+        self.plan: Any = None
         self._step = 0
         self._blocked_by_mover = False
         self._next_try = 0
@@ -300,26 +361,32 @@ class CognitiveMCAPolicy(MCAPolicy):
         return np.vstack([known, moving]) if len(moving) else known
 
     # --------------------------------------------------------------- planning
-    def _plan(self, obstacles: np.ndarray, replan: bool) -> bool:
+    def _plan(self, obstacles: np.ndarray, walls: np.ndarray, replan: bool) -> bool:
         """Plan from the current pose through the current (and next) waypoint; True on success."""
         self._stats["plans"] += 1
         self._stats["replans"] += int(replan)
         targets = np.array(self.waypoints[self.current :], dtype=float)[:, (0, 1, 3)]  # (x, y, v_T)
         static = obstacles[(obstacles[:, 5] == 0.0) & (obstacles[:, 6] == 0.0), :5]
         start = self.pose + (self._speed, self._steering)
-        path = self.planner(start, targets, static, None, self.params, self.planner_config)
+        path = self.planner(start, targets, static, walls if len(walls) else None, self.params, self.planner_config)
         if path is None:
             self._stats["plan_failures"] += 1
             self.path, self.follower = None, None
             self._next_try = self._step + self.cognitive.retry_period
             return False
+        cfg = self.cognitive
+        self.plan = path
+        """The planner's last result (its sequence, candidates, cost)."""
+        if cfg.steering_rate_cap != math.inf:
+            speed = steering_rate_speeds(path, self.params.wheelbase, cfg.steering_rate_cap, cfg.brake, cfg.min_speed)
+            path = PathSamples(path.x, path.y, path.theta, speed, path.curvature, path.s)
         self.path = path
-        self.follower = FrenetFollower(path, self.cognitive.lookahead, self.cognitive.search_length)
+        self.follower = FrenetFollower(path, cfg.lookahead, cfg.search_length)
         self._blocked_by_mover = False
         return True
 
-    def _blockers(self, obstacles: np.ndarray) -> np.ndarray:
-        """Rows of ``obstacles`` that block the remaining path (module docstring)."""
+    def _blockers(self, obstacles: np.ndarray, walls: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(rows of ``obstacles`` that block the remaining path, whether a wall does): module docstring."""
         path, seg = self.path, self.follower.segment
         s = np.asarray(path.s, dtype=float)
         stop = int(np.searchsorted(s, s[seg] + self.cognitive.check_horizon, side="right"))
@@ -328,17 +395,20 @@ class CognitiveMCAPolicy(MCAPolicy):
         ds = np.diff(s[seg:stop], prepend=s[seg])
         times = np.minimum(np.cumsum(ds / speed), self.config.prediction_horizon)
         grow = self.params.radius + self.cognitive.check_margin
-        return blocking_rows(xs, ys, times, obstacles, grow, self.config.reaction_time)
+        return blocking_rows(xs, ys, times, obstacles, grow, self.config.reaction_time), near_walls(xs, ys, walls, grow)
 
     # --------------------------------------------------------------- control
     def _follow(self, f: dict[str, list]) -> tuple[float, float, bool]:
         """(v, gamma, recovered) of the control law toward the Frenet set-point."""
         proj, target = self.follower.setpoint(self.pose[:2])
         self.last_info["lateral"] = proj.lateral
-        gains = self.config.gains
+        gains = self.cognitive.gains
         v_t = lookahead_speed(target.speed, self.cognitive.lookahead, gains)
         x_t, y_t, th_t = to_ego(self.pose, target.x, target.y, target.theta)
-        set_point = (x_t, y_t, th_t, v_t, target.curvature)
+        c_t = target.curvature
+        if self.cognitive.preview > 0.0:
+            c_t = point_at(self.path, target.s + self.cognitive.preview * max(f["ego"][0], 0.0)).curvature
+        set_point = (x_t, y_t, th_t, v_t, c_t)
         v, gamma, errors = control_with_errors(
             EGO_POSE, set_point, gains, self.params.wheelbase, self.config.regularization, self.config.line_scale
         )
@@ -359,26 +429,28 @@ class CognitiveMCAPolicy(MCAPolicy):
         self._speed, self._steering = f["ego"][0], f["ego"][1]
         obstacles = self._update_map(f)
         cfg = self.cognitive
+        checking = self._step % cfg.check_period == 0 and (self.follower is not None or self._blocked_by_mover)
+        retrying = self.follower is None and not self._blocked_by_mover and self._step >= self._next_try
+        walls = scan_walls(f["lidar"], self.layout.max_range, self.pose) if changed or checking or retrying else None
         if changed:
-            self._plan(obstacles, replan=False)
-        elif self._step % cfg.check_period == 0 and (self.follower is not None or self._blocked_by_mover):
+            self._plan(obstacles, walls, replan=False)
+        elif checking:
             if self.follower is not None:
                 proj = self.follower.project(self.pose[:2])
-                blockers = self._blockers(obstacles)
+                blockers, wall_hit = self._blockers(obstacles, walls)
                 if abs(proj.lateral) > cfg.max_lateral:
-                    self._plan(obstacles, replan=True)
-                elif len(blockers):
-                    if np.any(obstacles[blockers, 5:7] != 0.0):
-                        self._blocked_by_mover = True
-                        self.path, self.follower = None, None
-                    else:
-                        self._plan(obstacles, replan=True)
+                    self._plan(obstacles, walls, replan=True)
+                elif len(blockers) and np.any(obstacles[blockers, 5:7] != 0.0):
+                    self._blocked_by_mover = True
+                    self.path, self.follower = None, None
+                elif len(blockers) or wall_hit:
+                    self._plan(obstacles, walls, replan=True)
             else:  # a mover blocked the plan: plan again once its way is clear
-                self._plan(obstacles, replan=True)
-                if self.follower is not None and len(self._blockers(obstacles)):
+                self._plan(obstacles, walls, replan=True)
+                if self.follower is not None and len(self._blockers(obstacles, walls)[0]):
                     self.path, self.follower, self._blocked_by_mover = None, None, True
-        elif self.follower is None and not self._blocked_by_mover and self._step >= self._next_try:
-            self._plan(obstacles, replan=True)
+        elif retrying:
+            self._plan(obstacles, walls, replan=True)
         self._step += 1
 
         x_w, y_w = f["waypoint"][0], f["waypoint"][1]

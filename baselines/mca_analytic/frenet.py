@@ -39,6 +39,7 @@ inside of turns (the target's heading leads the vehicle's by about l c_T).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -151,6 +152,44 @@ def project(
     c, s = math.cos(point.theta), math.sin(point.theta)
     lateral = -s * (px - point.x) + c * (py - point.y)
     return Projection(point, lateral, math.sqrt(float(dist2[k])))
+
+
+@dataclass(frozen=True)
+class PathSamples:
+    """A path as plain arrays (the :class:`SampledPath` fields), e.g. a plan with other speeds."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    speed: np.ndarray
+    curvature: np.ndarray
+    s: np.ndarray
+
+
+def steering_rate_speeds(
+    path: SampledPath, wheelbase: float, rate_cap: float, accel: float, v_floor: float
+) -> np.ndarray:
+    """The path's speeds capped so that driving its steering profile asks at most ``rate_cap``.
+
+    Along the path the steering is gamma(s) = atan(l_b c(s)) (eq. 7), so at speed v it turns at
+    |dgamma/dt| = v |dgamma/ds|: the cap is v <= rate_cap / |dgamma/ds|, never below
+    min(v_floor, planned speed). A backward pass v_i <= sqrt(v_{i+1}^2 + 2 accel ds_i) then lets
+    the vehicle brake to each cap in time at ``accel`` m/s^2. A planner knows the turns ahead;
+    this is how the cognitive mode spends that knowledge on smoothness.
+    """
+    s = np.asarray(path.s, dtype=float)
+    planned = np.asarray(path.speed, dtype=float)
+    gamma = np.arctan(wheelbase * np.asarray(path.curvature, dtype=float))
+    ds = np.diff(s)
+    slope = np.zeros_like(s)
+    steps = np.abs(np.diff(gamma)) / np.maximum(ds, 1e-9)  # |dgamma/ds| on each segment
+    slope[:-1] = steps
+    slope[1:] = np.maximum(slope[1:], steps)  # a sample takes the steeper of its two segments
+    cap = np.where(slope > 0.0, rate_cap / np.maximum(slope, 1e-12), np.inf)
+    v = np.minimum(planned, np.maximum(cap, np.minimum(v_floor, planned)))
+    for i in range(len(v) - 2, -1, -1):
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * accel * ds[i]))
+    return v
 
 
 def lookahead_speed(v_plan: float, lookahead: float, gains: Gains, distance_scale: float = math.inf) -> float:
