@@ -16,11 +16,20 @@ from baselines.mca_analytic.cognitive import (
     CognitiveMCAPolicy,
     blocking_rows,
     compose,
+    near_walls,
     obstacles_to_anchor,
     pose_from_landmark,
+    scan_walls,
 )
 from baselines.mca_analytic.control_law import Gains
-from baselines.mca_analytic.frenet import FrenetFollower, check_path, lookahead_speed, point_at, project
+from baselines.mca_analytic.frenet import (
+    FrenetFollower,
+    check_path,
+    lookahead_speed,
+    point_at,
+    project,
+    steering_rate_speeds,
+)
 
 
 # ------------------------------------------------------------------------ stand-in paths
@@ -146,6 +155,53 @@ def test_closest_point_setpoint_gives_the_frenet_law(offset):
     expected = 1.0 / radius - (g.K_d + g.K_l) * offset / g.K_o
     assert math.tan(gamma) / 1.28 == pytest.approx(expected, abs=1e-3)
     assert abs(errors[4]) == pytest.approx(math.pi / 2, abs=2e-3)  # e_RT = +-pi/2 at the closest point
+
+
+def test_steering_rate_speeds_closed_form():
+    # curvature ramp c = k s: gamma = atan(l_b k s), dgamma/ds = l_b k / (1 + (l_b k s)^2)
+    lb, k, cap = 1.28, 0.05, 0.5
+    s = np.linspace(0.0, 10.0, 1001)
+    path = SimpleNamespace(s=s, speed=np.full_like(s, 2.0), curvature=k * s)
+    v = steering_rate_speeds(path, lb, cap, accel=1e9, v_floor=0.1)
+    expected = np.minimum(cap * (1.0 + (lb * k * s) ** 2) / (lb * k), 2.0)
+    assert v == pytest.approx(expected, rel=2e-3)
+    # a straight path keeps its speeds; a cap ahead is braked to at `accel`
+    flat = SimpleNamespace(s=s, speed=np.full_like(s, 2.0), curvature=np.zeros_like(s))
+    assert steering_rate_speeds(flat, lb, cap, 1.0, 0.1).tolist() == flat.speed.tolist()
+    curvature = np.zeros_like(s)
+    curvature[-2:] = 0.1  # a jump on the segment (s[-3], s[-2]): far too steep, its ends at the floor
+    v = steering_rate_speeds(SimpleNamespace(s=s, speed=np.full_like(s, 2.0), curvature=curvature), lb, cap, 0.5, 0.3)
+    assert v[-3] == v[-2] == pytest.approx(0.3) and v[-1] == 2.0  # constant curvature after it
+    i = 500
+    assert v[i] == pytest.approx(min(2.0, math.sqrt(0.3**2 + 2 * 0.5 * (s[-3] - s[i]))), rel=1e-6)
+
+
+def test_scan_walls_takes_a_straight_wall_and_leaves_an_ellipse():
+    n, max_range = 36, 10.0
+    angles = -math.pi + 2 * math.pi * np.arange(n) / n
+    # a wall along y = 3 in the ego frame
+    with np.errstate(divide="ignore"):
+        ranges = np.where(np.sin(angles) > 0.0, 3.0 / np.sin(angles), max_range)
+    ranges = np.minimum(ranges, max_range)
+    pose = (2.0, 1.0, math.pi / 2)  # anchored: the wall is x = 2 - 3 = -1
+    walls = scan_walls(ranges, max_range, pose)
+    assert len(walls) >= 5
+    assert walls[..., 0] == pytest.approx(np.full(walls.shape[:2], -1.0), abs=1e-9)
+    # a circle of radius 1.5 at (5, 0): curved, not a wall
+    d = 5.0 * np.cos(angles)
+    disc = d**2 - (25.0 - 1.5**2)
+    ranges = np.where((disc > 0) & (d > 0), d - np.sqrt(np.maximum(disc, 0.0)), max_range)
+    assert len(scan_walls(ranges, max_range, (0.0, 0.0, 0.0))) == 0
+    assert len(scan_walls(np.full(n, max_range), max_range, (0.0, 0.0, 0.0))) == 0
+
+
+def test_near_walls():
+    walls = np.array([[[0.0, 2.0], [10.0, 2.0]]])
+    xs, ys = np.linspace(0.0, 10.0, 11), np.zeros(11)
+    assert near_walls(xs, ys, walls, 2.01) and not near_walls(xs, ys, walls, 1.99)
+    assert not near_walls(xs + 12.5, ys, walls, 3.2)  # past the segment's end: sqrt(2.5^2 + 2^2) = 3.20 m at best
+    assert near_walls(xs + 12.5, ys, walls, 3.21)
+    assert not near_walls(xs, ys, np.zeros((0, 2, 2)), 5.0)
 
 
 def test_bad_paths_and_settings_name_the_field():
