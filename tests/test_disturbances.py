@@ -475,3 +475,13 @@ def test_readme_table_lists_every_key_and_the_default_levels():
             assert shown == str(level).lower()
         else:
             assert float(shown) == level, name
+
+
+def test_the_leaderboard_knows_the_noisy_variants_and_records_their_disturbances():
+    from mca_gym.disturbances import NOISY_FORMATION
+    from mca_gym.leaderboard.runners import FORMATION, WAYPOINT, runner_for
+
+    assert runner_for("MCAWaypointNoisy-v0") is WAYPOINT and runner_for("formation_noisy_v0") is FORMATION
+    assert WAYPOINT.describe("MCAWaypointNoisy-v0", "dict")["disturbances"] == NOISY_WAYPOINT.changed()
+    assert FORMATION.describe("formation_noisy_v0", "dict")["disturbances"] == NOISY_FORMATION.changed()
+    assert "disturbances" not in WAYPOINT.describe("MCAWaypoint-v0", "dict")  # undisturbed entries keep their form
