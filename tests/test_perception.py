@@ -164,19 +164,36 @@ def test_map_off_zeroes_obstacle_rows_and_mask_and_keeps_everything_else():
     assert without.observation_space.contains(b)
 
 
-def test_map_off_in_the_native_vector_env_and_formation():
-    envs = gym.make_vec("MCAWaypoint-v0", num_envs=2, vectorization_mode="vector_entry_point", sensors={"map": False})
-    obs, _ = envs.reset(options={"layout_seed": 1000003})
-    sl = envs.unwrapped.observation_layout.slices if hasattr(envs.unwrapped, "observation_layout") else envs.observation_layout.slices
-    obs, *_ = envs.step(np.zeros((2, 2), dtype=np.float32))
-    assert not obs[:, sl["obstacles"]].any() and not obs[:, sl["obstacle_mask"]].any()
-    assert (obs[:, sl["lidar"]] < 10.0).any() or True  # the lidar stays (ranges present)
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_map_off_in_the_native_vector_env(backend):
+    if backend == "numba":
+        pytest.importorskip("numba")
+    kw = dict(num_envs=2, vectorization_mode="vector_entry_point", backend=backend)
+    with_map = gym.make_vec("MCAWaypoint-v0", **kw)
+    without = gym.make_vec("MCAWaypoint-v0", sensors={"map": False}, **kw)
+    sl = with_map.unwrapped.observation_layout.slices
+    for envs in (with_map, without):
+        envs.reset(options={"layout_seed": 1000003})
+    a, *_ = with_map.step(np.zeros((2, 2), dtype=np.float32))
+    b, *_ = without.step(np.zeros((2, 2), dtype=np.float32))
+    assert a[:, sl["obstacle_mask"]].any()
+    assert not b[:, sl["obstacles"]].any() and not b[:, sl["obstacle_mask"]].any()
+    keep = np.ones(a.shape[1], dtype=bool)
+    keep[sl["obstacles"]] = keep[sl["obstacle_mask"]] = False
+    np.testing.assert_array_equal(a[:, keep], b[:, keep])  # the lidar and the rest unchanged
+
+
+def test_map_off_in_formation():
     from mca_gym.envs import formation_v0
 
-    env = formation_v0.parallel_env(sensors={"map": False})
-    observations, _ = env.reset(seed=1000003)
-    for o in observations.values():
+    with_map = formation_v0.parallel_env()
+    without = formation_v0.parallel_env(sensors={"map": False})
+    a, _ = with_map.reset(seed=1000003)
+    b, _ = without.reset(seed=1000003)
+    assert any(np.asarray(o["obstacle_mask"]).any() for o in a.values())
+    for name, o in b.items():
         assert not np.asarray(o["obstacles"]).any() and not np.asarray(o["obstacle_mask"]).any()
+        np.testing.assert_array_equal(o["lidar"], a[name]["lidar"])
 
 
 def test_from_env_picks_the_lidar_estimator_without_a_map():
