@@ -34,8 +34,21 @@ def test_observation_columns_match_the_env_layout() -> None:
 
 
 def test_potential_hand_values() -> None:
-    obs = np.stack([_obs(3.0, 4.0, True), _obs(3.0, 4.0, False), _obs(0.0, 0.5, True)])
-    np.testing.assert_allclose(approach_potential(obs, 2.0), [math.exp(-2.5), 0.0, math.exp(-0.25)], rtol=1e-6)
+    obs = np.stack([_obs(3.0, 4.0, True), _obs(3.0, 4.0, False), _obs(0.5, 0.0, True)])
+    final_only = ApproachShapingConfig(weight=2.0, scale=2.0)
+    np.testing.assert_allclose(approach_potential(obs[[0, 2]], final_only), [2 * math.exp(-2.5), 2 * math.exp(-0.25)], rtol=1e-6)
+    heading = ApproachShapingConfig(weight=0.0, heading_weight=1.5, turn_radius=2.0)
+    behind, beside = _obs(-1.0, 0.0, False), _obs(0.0, -2.0, False)
+    # -w_h R |alpha|: atan2(4, 3) = 0.9273 rad, pi (behind), pi / 2 (to the right)
+    np.testing.assert_allclose(
+        approach_potential(np.stack([obs[1], behind, beside]), heading), [-3.0 * 0.927295218, -3.0 * math.pi, -1.5 * math.pi], rtol=1e-6
+    )
+
+
+def test_nominal_turn_radius() -> None:
+    from baselines.rl.shaping import NOMINAL_TURN_RADIUS
+
+    assert NOMINAL_TURN_RADIUS == pytest.approx(1.28 / math.tan(0.5))  # 2.34 m
 
 
 class ScriptedVecEnv(VecEnv):
@@ -74,7 +87,7 @@ class ScriptedVecEnv(VecEnv):
 
 def test_shaping_hand_computed_on_termination_truncation_and_reset() -> None:
     w, sigma, gamma = 2.0, 1.0, 0.9
-    phi = lambda d: math.exp(-d / sigma)  # noqa: E731
+    phi = lambda d: w * math.exp(-d / sigma)  # noqa: E731  (waypoints straight ahead: no heading term)
     s0, s1, s2 = _obs(3.0, 0.0, True), _obs(1.0, 0.0, True), _obs(0.4, 0.0, True)
     next_first = _obs(5.0, 0.0, False)  # a new episode starts at a non-final waypoint
     truncated_last = _obs(2.0, 0.0, True)
@@ -88,25 +101,25 @@ def test_shaping_hand_computed_on_termination_truncation_and_reset() -> None:
     venv.reset()
     got = [float(venv.step(np.zeros((1, 2)))[1][0]) for _ in steps]
     want = [
-        0.5 + w * (gamma * phi(1.0) - phi(3.0)),
-        1.0 + w * (0.0 - phi(1.0)),
-        0.0 + w * (gamma * phi(3.0) - 0.0),
-        0.0 + w * (gamma * phi(2.0) - phi(3.0)),
+        0.5 + gamma * phi(1.0) - phi(3.0),
+        1.0 + 0.0 - phi(1.0),
+        0.0 + gamma * phi(3.0) - 0.0,
+        0.0 + gamma * phi(2.0) - phi(3.0),
     ]
     np.testing.assert_allclose(got, want, rtol=1e-6)
 
 
 def test_discounted_shaping_telescopes_over_an_mca_episode() -> None:
-    """Sum_t gamma^t F_t = w (gamma^T Phi(s_T) - Phi(s_0)) = -w Phi(s_0) for an episode that succeeds."""
-    w, sigma, gamma = 3.0, 1.0, 0.95
+    """Sum_t gamma^t F_t = gamma^T Phi(s_T) - Phi(s_0) = -Phi(s_0) for an episode that succeeds."""
+    config, gamma = ApproachShapingConfig(weight=3.0, scale=1.0, heading_weight=1.0), 0.95
     raw = DummyVecEnv([lambda: gym.make("MCAWaypoint-v0", observation_format="flat", seed_set="validation")])
     raw.seed(7)
     shaped = DummyVecEnv([lambda: gym.make("MCAWaypoint-v0", observation_format="flat", seed_set="validation")])
     shaped.seed(7)
-    shaped = ApproachShaping(shaped, ApproachShapingConfig(weight=w, scale=sigma), gamma)
+    shaped = ApproachShaping(shaped, config, gamma)
     policy = MCAPolicy.from_env(raw.envs[0])
     obs, obs_s = raw.reset(), shaped.reset()
-    phi0 = float(approach_potential(obs_s, sigma)[0])
+    phi0 = float(approach_potential(obs_s, config)[0])
     total, biggest, t = 0.0, 0.0, 0
     while True:
         action, _ = policy.predict(obs[0], deterministic=True)
@@ -120,12 +133,17 @@ def test_discounted_shaping_telescopes_over_an_mca_episode() -> None:
             break
     assert info[0]["is_success"]
     assert biggest > 0.05  # the shaping acted on the final leg
-    assert total == pytest.approx(-w * phi0, abs=1e-4)
+    assert phi0 != 0.0
+    assert total == pytest.approx(-phi0, abs=1e-4)
 
 
 @pytest.mark.parametrize(
     "value, field",
-    [({"weight": -1.0}, "approach_shaping.weight"), ({"scale": 0.0}, "approach_shaping.scale"), ({"sigma": 1.0}, "sigma"), (3.0, "approach_shaping")],
+    [
+        ({"weight": -1.0}, "approach_shaping.weight"), ({"scale": 0.0}, "approach_shaping.scale"),
+        ({"heading_weight": "x"}, "approach_shaping.heading_weight"), ({"turn_radius": -2.0}, "approach_shaping.turn_radius"),
+        ({"sigma": 1.0}, "sigma"), (3.0, "approach_shaping"),
+    ],  # fmt: skip
 )
 def test_bad_shaping_config_names_the_field(value, field) -> None:
     with pytest.raises(ValueError, match=field):
@@ -147,7 +165,7 @@ def test_training_with_shaping_wraps_the_train_env_only(tmp_path, monkeypatch, v
     original = ApproachShaping.__init__
 
     def spy(self, venv, config, gamma):
-        seen.append((config.weight, gamma))
+        seen.append((config.weight, config.heading_weight, gamma))
         original(self, venv, config, gamma)
 
     monkeypatch.setattr(ApproachShaping, "__init__", spy)
@@ -155,7 +173,7 @@ def test_training_with_shaping_wraps_the_train_env_only(tmp_path, monkeypatch, v
         "--env", "MCAWaypoint-v0", "--algo", "ppo", "--seed", "3", "--timesteps", "128", "--n-envs", "2",
         "--vec", vec, "--out", str(tmp_path), "--eval-freq", "128", "--n-eval-episodes", "1", "--verbose", "0",
         "--no-progress-bar", "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]",
-        "gamma=0.98", "approach_shaping={weight: 4.0, scale: 1.0}",
+        "gamma=0.98", "approach_shaping={weight: 4.0, heading_weight: 0.5}",
     ]  # fmt: skip
     assert rl_train.main(argv) == 0
-    assert seen == [(4.0, 0.98), (0.0, 0.98)]  # the training env; the evaluation env has the wrapper at weight 0
+    assert seen == [(4.0, 0.5, 0.98), (0.0, 0.0, 0.98)]  # the training env; the evaluation env has the wrapper at weight 0

@@ -237,22 +237,18 @@ def train(args: TrainArgs) -> Path:
     venv = envs_mod.make_vec_env(
         args.env, n_envs, run_seed, envs_mod.TRAIN_SEED_SET, env_kwargs, args.vec_env, monitor_dir=str(run_dir / "monitor")
     )
-    shaping = params.get("approach_shaping")
-    if shaping is not None:
-        from baselines.rl.shaping import ApproachShaping, ApproachShapingConfig
-
-        shaping = ApproachShapingConfig.from_mapping(shaping)
-        venv = ApproachShaping(venv, shaping, float(params.get("gamma", 0.99)))
-    ckpt_norm = None
-    if resuming and (found[0] / "vecnormalize.pkl").is_file():
-        ckpt_norm = str(found[0] / "vecnormalize.pkl")
-    venv = envs_mod.normalize(venv, norm, training=True, load_path=ckpt_norm)
     eval_env = None
     if args.eval_freq > 0 and args.n_eval_episodes > 0:
         layouts = envs_mod.validation_layouts(args.n_eval_episodes) if envs_mod.is_mca_env(args.env) else None
         eval_env = envs_mod.make_vec_env(args.env, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)
-        if shaping is not None:  # the same wrapper stack (SB3 syncs VecNormalize through it), with weight 0
-            eval_env = ApproachShaping(eval_env, ApproachShapingConfig(weight=0.0, scale=shaping.scale), float(params.get("gamma", 0.99)))
+    from baselines.rl.shaping import wrap_for_training
+
+    venv, eval_env = wrap_for_training(venv, eval_env, params.get("approach_shaping"), float(params.get("gamma", 0.99)))
+    ckpt_norm = None
+    if resuming and (found[0] / "vecnormalize.pkl").is_file():
+        ckpt_norm = str(found[0] / "vecnormalize.pkl")
+    venv = envs_mod.normalize(venv, norm, training=True, load_path=ckpt_norm)
+    if eval_env is not None:
         eval_env = envs_mod.normalize(eval_env, norm, training=False)
 
     # ------------------------------------------------------------------- model

@@ -31,6 +31,7 @@ import yaml
 
 from baselines.rl import config as cfg
 from baselines.rl import envs as envs_mod
+from baselines.rl.shaping import wrap_for_training
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 ALGOS = ("ppo", "sac")
@@ -55,7 +56,15 @@ def sample_ppo(trial: Any) -> dict[str, Any]:
             ],
             "log_std_init": trial.suggest_float("log_std_init", -2.0, 0.0),
         },
-        "approach_shaping": {"weight": trial.suggest_categorical("approach_shaping_weight", [0.0, 2.0, 5.0]), "scale": 1.0},
+        "approach_shaping": _sample_shaping(trial),
+    }
+
+
+def _sample_shaping(trial: Any) -> dict[str, float]:
+    """The shaping's two weights (baselines/rl/shaping.py); sigma and R stay at their defaults."""
+    return {
+        "weight": trial.suggest_categorical("approach_shaping_weight", [0.0, 2.0]),
+        "heading_weight": trial.suggest_categorical("approach_shaping_heading_weight", [0.0, 0.5, 1.0]),
     }
 
 
@@ -71,7 +80,7 @@ def sample_sac(trial: Any) -> dict[str, Any]:
         "gradient_steps": train_freq,
         "learning_starts": trial.suggest_categorical("learning_starts", [1000, 5000]),
         "policy_kwargs": {"net_arch": {"medium": [256, 256], "big": [400, 300]}[trial.suggest_categorical("net_arch", ["medium", "big"])]},
-        "approach_shaping": {"weight": trial.suggest_categorical("approach_shaping_weight", [0.0, 2.0, 5.0]), "scale": 1.0},
+        "approach_shaping": _sample_shaping(trial),
     }
 
 
@@ -114,7 +123,6 @@ def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eva
     """(model, eval_env) of one trial: the training stack of ``baselines.rl.train`` without checkpoints."""
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
-    from baselines.rl.shaping import ApproachShaping, ApproachShapingConfig
 
     env_kwargs = params.get("env_kwargs") or {}
     norm = cfg.normalize_settings(params)
@@ -123,11 +131,7 @@ def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eva
     venv = envs_mod.make_vec_env(env_id, n_envs, seed, envs_mod.TRAIN_SEED_SET, env_kwargs, vec_env)
     layouts = envs_mod.validation_layouts(n_eval_episodes)
     eval_env = envs_mod.make_vec_env(env_id, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)
-    shaping = params.get("approach_shaping")
-    if shaping is not None:
-        shaping = ApproachShapingConfig.from_mapping(shaping)
-        venv = ApproachShaping(venv, shaping, gamma)
-        eval_env = ApproachShaping(eval_env, ApproachShapingConfig(weight=0.0, scale=shaping.scale), gamma)
+    venv, eval_env = wrap_for_training(venv, eval_env, params.get("approach_shaping"), gamma)
     venv = envs_mod.normalize(venv, norm, training=True)
     eval_env = envs_mod.normalize(eval_env, norm, training=False)
     algo_cls = cfg.algo_class(algo)
