@@ -1,9 +1,10 @@
 """Cost of the global planner by PELC sequences (baselines.mca_analytic.planner), one core.
 
-    python -m benchmarks.bench_planning [--layouts N] [--suite validation|train] [--clock wall|cpu]
+    python -m benchmarks.bench_planning [--layouts N] [--suite validation|train] [--clock wall|cpu] [--env ID ...]
 
 For each MCAWaypoint layout family (MCAWaypoint-v0 = cluttered, MCAWaypointDynamic-v0 = dynamic,
-MCAWaypointCorridor-v0 = corridor) and each of the first N layouts of the suite:
+MCAWaypointCorridor-v0 = corridor, MCAWaypointDense-v0 = dense; ``--env`` picks some) and each
+of the first N layouts of the suite, with the default ``PlannerConfig``:
 
 - per episode: one plan from the start through every waypoint, with every obstacle at its
   initial place (moving ones taken as static, as the planner does), the walls as given;
@@ -28,7 +29,12 @@ from mca_gym.scenarios.generator import generate_scenario, suite_seeds
 from mca_gym.scenarios.schema import Scenario
 from mca_gym.simulator.vehicle import VehicleParams
 
-FAMILIES = (("MCAWaypoint-v0", "cluttered"), ("MCAWaypointDynamic-v0", "dynamic"), ("MCAWaypointCorridor-v0", "corridor"))
+FAMILIES = {
+    "MCAWaypoint-v0": "cluttered",
+    "MCAWaypointDynamic-v0": "dynamic",
+    "MCAWaypointCorridor-v0": "corridor",
+    "MCAWaypointDense-v0": "dense",
+}
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
@@ -66,13 +72,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--layouts", type=int, default=200, help="first N layouts of the suite")
     parser.add_argument("--suite", default="validation", choices=("validation", "train"))
     parser.add_argument("--clock", default="cpu", choices=tuple(CLOCKS), help="process CPU time (default) or wall time")
+    parser.add_argument("--env", nargs="+", default=list(FAMILIES), choices=list(FAMILIES), help="layout families")
     args = parser.parse_args(argv)
     clock = CLOCKS[args.clock]
     params, config = VehicleParams(), PlannerConfig()
     seeds = suite_seeds(args.suite)[: args.layouts]
     shown = ", ".join(f"{k}={v}" for k, v in vars(config).items() if k != "mca")
     print(f"planner on the first {len(seeds)} {args.suite} layouts, one core, {args.clock} time; PlannerConfig({shown})")
-    for env_id, difficulty in FAMILIES:
+    for env_id in args.env:
+        difficulty = FAMILIES[env_id]
         episode, replan, found, candidates = [], [], 0, []
         for seed in seeds:
             scenario = generate_scenario(seed, difficulty)

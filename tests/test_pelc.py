@@ -176,3 +176,11 @@ def test_bad_arguments_raise(kwargs, word):
         pelc_field(1.0, 1.0, (0.0, 0.0, 2.0, 1.0, 0.0), **args)
     with pytest.raises(ValueError, match=word):
         pelc_setpoint((1.0, 1.0), (0.0, 0.0, 2.0, 1.0, 0.0), R_S=1.0, **args)
+
+
+@pytest.mark.parametrize("ellipse", [(0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 2.0, -1.0, 0.0), (math.nan, 0.0, 2.0, 1.0, 0.0), (0.0, 0.0, 2.0, 1.0, math.inf)])
+def test_bad_ellipse_raises(ellipse):
+    with pytest.raises(ValueError, match="PELC ellipse"):
+        pelc_field(1.0, 1.0, ellipse, 1.0, 1, 0.2)
+    with pytest.raises(ValueError, match="PELC ellipse"):
+        ellipse_signed_distance(1.0, 1.0, ellipse)

@@ -67,6 +67,8 @@ def prepare_ellipse(ellipse: Ellipse) -> tuple:
     (h, k, cos Omega, sin Omega, major, minor, swapped, (major / minor)^2, sqrt(a b),
     (major^2 - minor^2) / major); ``swapped`` when b > a (the major axis along the ellipse's y)."""
     h, k, a, b, om = (float(v) for v in ellipse[:5])
+    if not (0.0 < a < math.inf and 0.0 < b < math.inf and math.isfinite(h) and math.isfinite(k) and math.isfinite(om)):
+        raise ValueError(f"PELC ellipse must be finite (h, k, a, b, Omega) with positive semi-axes, got {tuple(ellipse)!r}")
     swap = a < b
     big, small = (b, a) if swap else (a, b)
     return (h, k, math.cos(om), math.sin(om), big, small, swap, (big / small) ** 2, math.sqrt(a * b),
