@@ -219,3 +219,18 @@ def test_failure_analysis_counts_every_episode(capsys, monkeypatch):
     head = capsys.readouterr().out.splitlines()[0]
     counts = [int(part.split()[-1]) for part in head.split(": ", 1)[1].split(", ")]
     assert head.startswith("MCAWaypointDense-v0, train suite, 3 layouts") and sum(counts) == 3
+
+
+def test_points_ellipse_distances_match_the_scalar_distance():
+    from mca_gym.simulator.geometry import points_ellipse_distances
+
+    rng = np.random.default_rng(11)
+    seen = []
+    for _ in range(30):
+        a, b = rng.uniform(0.05, 100.0, 2)
+        angle, c = float(rng.uniform(-6.0, 6.0)), tuple(rng.uniform(-50.0, 50.0, 2))
+        pts = np.array(c) + rng.uniform(-3.0, 3.0, (50, 2)) * max(a, b)
+        expected = [point_ellipse_distance(x, y, c, (a, b), angle) for x, y in pts]  # closed forms: test_bad_inputs
+        np.testing.assert_allclose(points_ellipse_distances(pts, c, (a, b), angle), expected, rtol=0, atol=1e-9)
+        seen += expected
+    assert 0.0 in seen and max(seen) > 100.0  # points inside, near and far

@@ -57,6 +57,7 @@ from mca_gym.scenarios.generator import (
     _waypoint_path,
 )
 from mca_gym.scenarios.schema import DEFAULT_WAYPOINT_SPEED, Obstacle, Scenario, simulated_excess
+from mca_gym.simulator.geometry import points_ellipse_distances
 from mca_gym.simulator.vehicle import VehicleParams
 
 GATE_MARGIN = 0.6
@@ -209,13 +210,7 @@ def _route(rng: np.random.Generator, start, pts: np.ndarray, radius: float):
 # -------------------------------------------------------------------- clearance checks
 def _ellipse_distances(points: np.ndarray, ob: Obstacle) -> np.ndarray:
     """Exact distances (m, 0 inside) from points (N, 2) to the obstacle's ellipse."""
-    from mca_gym.batched.contacts import point_ellipse_distance  # the batched core imports the generator
-
-    c, s = math.cos(ob.angle), math.sin(ob.angle)
-    d = points - ob.center
-    lx, ly = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
-    a, b = np.full(len(points), ob.axes[0]), np.full(len(points), ob.axes[1])
-    return np.maximum(point_ellipse_distance(lx, ly, a, b), 0.0)
+    return points_ellipse_distances(points, ob.center, ob.axes, ob.angle)
 
 
 def _clear_of(points: np.ndarray, ob: Obstacle, need: float) -> bool:

@@ -85,3 +85,36 @@ def point_ellipse_distance(
             break
     nx, ny = r0 * lx / (t + r0), ly / (t + 1.0)
     return math.hypot(nx - lx, ny - ly)
+
+
+ELLIPSE_BISECTION_STEPS = 40
+"""Bisection steps of :func:`points_ellipse_distances`: they shrink the bracket of the root to
+1e-12 of its width (its width is below (a / b)^2 d / b for a point at d from the centre)."""
+
+
+def points_ellipse_distances(
+    points: np.ndarray, center: tuple[float, float], axes: tuple[float, float], angle: float
+) -> np.ndarray:
+    """:func:`point_ellipse_distance` for many points (N, 2) at once: (N,) distances in m, 0 inside.
+
+    The same monotone root (Eberly, 2013), by a fixed number of bisection steps over the array.
+    """
+    c, s = math.cos(angle), math.sin(angle)
+    dx, dy = points[:, 0] - center[0], points[:, 1] - center[1]
+    lx, ly = np.abs(c * dx + s * dy), np.abs(-s * dx + c * dy)
+    a, b = float(axes[0]), float(axes[1])
+    if a < b:  # the major axis along x
+        a, b, lx, ly = b, a, ly, lx
+    z0, z1 = lx / a, ly / b
+    r0 = (a / b) ** 2
+    n0 = r0 * z0
+    lo = np.zeros_like(lx)
+    hi = np.maximum(np.hypot(n0, z1) - 1.0, 0.0)
+    for _ in range(ELLIPSE_BISECTION_STEPS):
+        t = 0.5 * (lo + hi)
+        outside = (n0 / (t + r0)) ** 2 + (z1 / (t + 1.0)) ** 2 > 1.0
+        lo = np.where(outside, t, lo)
+        hi = np.where(outside, hi, t)
+    t = 0.5 * (lo + hi)
+    d = np.hypot(r0 * lx / (t + r0) - lx, ly / (t + 1.0) - ly)
+    return np.where(z0 * z0 + z1 * z1 <= 1.0, 0.0, d)
