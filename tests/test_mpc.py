@@ -114,12 +114,14 @@ def test_reference_path_hand_values():
     np.testing.assert_allclose(ref[:3], [[0.4, 0.0], [0.4, 0.4], [0.4, 0.8]], atol=1e-9)
 
 
-def test_detour_moves_reference_points_out_of_the_grown_obstacles():
-    ref = np.array([[1.0, 0.0], [3.0, 0.5], [9.0, 0.0]])
-    rows = np.array([[3.0, 0.0, 0.0, 0.0, 2.0, 2.0, 1.0, 0.0]])  # a disc of radius 2 at (3, 0)
+def test_detour_moves_reference_points_sideways_out_of_the_grown_obstacles():
+    ref = np.array([[1.0, 0.0], [2.0, 0.0], [9.0, 0.0]])
+    rows = np.array([[3.0, -0.5, 0.0, 0.0, 2.0, 2.0, 1.0, 0.0]])  # a disc of radius 2 at (3, -0.5), right of the path
     out = detour(ref, rows, step=0.2, push=1.1)
-    np.testing.assert_allclose(out[0], [3.0 - 2.2, 0.0])  # along the ray from the centre
-    np.testing.assert_allclose(out[1], [3.0, 2.2])
+    # moved to the left (+y, away from the centre) onto the circle of radius 2.2:
+    # (x - 3)^2 + (y + 0.5)^2 = 2.2^2 at x = 1 and x = 2
+    np.testing.assert_allclose(out[0], [1.0, math.sqrt(4.84 - 4.0) - 0.5])
+    np.testing.assert_allclose(out[1], [2.0, math.sqrt(4.84 - 1.0) - 0.5])
     np.testing.assert_allclose(out[2], [9.0, 0.0])  # outside: unchanged
     moving = np.array([[3.0, -10.0, 0.0, 10.0, 2.0, 2.0, 1.0, 0.0]])  # at (3, 0) at t = 1 s (k = 4 at step 0.25)
     out = detour(np.array([[3.0, 0.5]] * 4), moving, step=0.25, push=1.0)

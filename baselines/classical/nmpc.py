@@ -74,8 +74,10 @@ class MPCConfig:
     step: float = 0.2
     """dt in s of a plan step (2 T_s): N dt = 2.4 s, 4.8 m at v_max, beyond the 2 m braking
     distance v_max^2 / (2 a_max)."""
-    margin: float = 0.3
-    """Clearance in m added to R_R around every obstacle."""
+    margin: float = 0.6
+    """Clearance in m added to R_R around every obstacle: the plan keeps to it, so it must exceed
+    the env's 0.5 m safety margin. On the first 14 validation layouts of MCAWaypoint-v0, 0.3
+    gave a least clearance of 0.29 m (inside that margin), 0.6 one of 0.60 m, both 100% success."""
     detour_push: float = 1.1
     """Reference points inside a grown obstacle are moved out to this multiple of its boundary
     (:func:`detour`)."""
@@ -91,8 +93,10 @@ class MPCConfig:
     """Weight of (v_k - v_ref,k)^2 (s^2/m^2)."""
     w_steering: float = 0.1
     """Weight of gamma_k^2 (1/rad^2)."""
-    w_steering_rate: float = 2.0
-    """Weight of (dgamma/dt)^2 (s^2/rad^2)."""
+    w_steering_rate: float = 6.0
+    """Weight of (dgamma/dt)^2 (s^2/rad^2). On the same 14 layouts, 2.0 (with margin 0.3 and a
+    radial :func:`detour`, both changed since) gave a mean RMS steering rate of 0.22 rad/s,
+    6.0 (with the defaults) 0.15 rad/s."""
     w_accel: float = 0.2
     """Weight of (dv/dt)^2 (s^4/m^2)."""
     w_slack: float = 1000.0
@@ -242,25 +246,36 @@ def reference_path(view: EgoView, params: VehicleParams, config: MPCConfig) -> t
 
 
 def detour(ref: np.ndarray, rows: np.ndarray, step: float, push: float) -> np.ndarray:
-    """The (N, 2) reference points moved out of the grown obstacles (:func:`obstacle_rows`).
+    """The (N, 2) reference points moved sideways out of the grown obstacles (:func:`obstacle_rows`).
 
     A point r_k inside an obstacle (at its predicted place at t_k = (k + 1) step) is moved along
-    the ray from the obstacle's centre through it to ``push`` times the grown boundary, so
-    the reference goes round the obstacle on the side where the polyline passes it, and a plan
-    that follows it does not stop in front of the obstacle (a time-indexed reference straight
-    through an obstacle makes braking cheaper than any detour the horizon sees).
+    the normal of the reference's direction there (r_k - r_(k-1), r_0 the vehicle), away from the
+    side of the obstacle's centre, to ``push`` times the grown boundary: the reference goes
+    round the obstacle on the side where the polyline passes it, at the same progress. A
+    time-indexed reference straight through an obstacle makes braking cheaper than any detour
+    the horizon sees, and one moved radially piles up on the obstacle's near face: both stop
+    the vehicle in front of it.
     """
-    out = np.array(ref, dtype=float)
+    ref = np.asarray(ref, dtype=float)
+    out = ref.copy()
+    steps = np.diff(np.vstack([np.zeros((1, 2)), ref]), axis=0)
     for k in range(len(out)):
         t = (k + 1) * step
+        dx, dy = steps[k] if np.hypot(*steps[k]) > 1e-9 else (1.0, 0.0)
+        norm = math.hypot(dx, dy)
+        nx, ny = -dy / norm, dx / norm  # left of the reference's direction
         for h, kk, vx, vy, big_a, big_b, co, si in rows.tolist():
-            dx, dy = out[k, 0] - (h + vx * t), out[k, 1] - (kk + vy * t)
-            level = ellipse_constraint(dx, dy, 0.0, 0.0, big_a, big_b, co, si) + 1.0
-            if level < push * push:
-                scale = push / math.sqrt(max(level, 1e-12))
-                if level < 1e-12:
-                    dx, dy, scale = -si * big_b, co * big_b, push  # at the centre: to the minor vertex
-                out[k] = (h + vx * t + scale * dx, kk + vy * t + scale * dy)
+            cx, cy = h + vx * t, kk + vy * t
+            px, py = out[k, 0] - cx, out[k, 1] - cy
+            u0, w0 = (co * px + si * py) / big_a, (-si * px + co * py) / big_b
+            c = u0 * u0 + w0 * w0 - push * push
+            if c >= 0.0:
+                continue
+            side = 1.0 if nx * px + ny * py >= 0.0 else -1.0  # away from the centre
+            nu, nw = side * (co * nx + si * ny) / big_a, side * (-si * nx + co * ny) / big_b
+            a, b = nu * nu + nw * nw, 2.0 * (u0 * nu + w0 * nw)
+            lam = (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
+            out[k] = (out[k, 0] + lam * side * nx, out[k, 1] + lam * side * ny)
     return out
 
 
