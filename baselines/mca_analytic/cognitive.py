@@ -45,6 +45,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from baselines.mca_analytic.control_law import Gains, control_with_errors, recovery_control
+from baselines.mca_analytic.limit_cycle import predicted_obstacle
 from baselines.mca_analytic.frenet import FrenetFollower, PathSamples, lookahead_speed, point_at, steering_rate_speeds
 from baselines.mca_analytic.perception.clustering import scan_points, segment, split_walls
 from baselines.mca_analytic.policy import MCAPolicy
@@ -361,12 +362,36 @@ class CognitiveMCAPolicy(MCAPolicy):
         return np.vstack([known, moving]) if len(moving) else known
 
     # --------------------------------------------------------------- planning
-    def _plan(self, obstacles: np.ndarray, walls: np.ndarray, replan: bool) -> bool:
-        """Plan from the current pose through the current (and next) waypoint; True on success."""
+    def _predicted_movers(self, obstacles: np.ndarray) -> np.ndarray:
+        """(n, 5) rows (h, k, a, b, Omega) of the moving obstacles where the reactive MCA's
+        prediction puts them (selection item 4: closest approach to a vehicle heading for the
+        waypoint, semi-axes grown by their motion over the reaction time)."""
+        moving = obstacles[(obstacles[:, 5] != 0.0) | (obstacles[:, 6] != 0.0)]
+        px, py = self.pose[0], self.pose[1]
+        wx, wy = self.waypoints[self.current][0] - px, self.waypoints[self.current][1] - py
+        d = math.hypot(wx, wy)
+        v_ref = max(self._speed, self.config.prediction_speed)
+        vel = (v_ref * wx / d, v_ref * wy / d) if d > 0.0 else (0.0, 0.0)
+        rows = []
+        for h, k, a, b, om, ux, uy in moving.tolist():
+            x, y, grow = predicted_obstacle(
+                (h - px, k - py), (ux, uy), vel, self.config.prediction_horizon, self.config.reaction_time
+            )
+            rows.append((x + px, y + py, a + grow, b + grow, om))
+        return np.array(rows, dtype=float).reshape(-1, 5)
+
+    def _plan(self, obstacles: np.ndarray, walls: np.ndarray, replan: bool, movers: bool = False) -> bool:
+        """Plan from the current pose through the current (and next) waypoint; True on success.
+
+        The static map is planned round; with ``movers``, the moving obstacles too, where they
+        are predicted (:meth:`_predicted_movers`).
+        """
         self._stats["plans"] += 1
         self._stats["replans"] += int(replan)
         targets = np.array(self.waypoints[self.current :], dtype=float)[:, (0, 1, 3)]  # (x, y, v_T)
         static = obstacles[(obstacles[:, 5] == 0.0) & (obstacles[:, 6] == 0.0), :5]
+        if movers:
+            static = np.vstack([static, self._predicted_movers(obstacles)])
         start = self.pose + (self._speed, self._steering)
         path = self.planner(start, targets, static, walls if len(walls) else None, self.params, self.planner_config)
         if path is None:
@@ -384,6 +409,13 @@ class CognitiveMCAPolicy(MCAPolicy):
         self.follower = FrenetFollower(path, cfg.lookahead, cfg.search_length)
         self._blocked_by_mover = False
         return True
+
+    def _plan_round_movers(self, obstacles: np.ndarray, walls: np.ndarray) -> None:
+        """A moving obstacle blocks the plan: plan round where the movers are predicted; if that
+        fails or is still blocked, the reactive MCA drives (and this is tried again later)."""
+        if self._plan(obstacles, walls, replan=True, movers=True) and not len(self._blockers(obstacles, walls)[0]):
+            return
+        self.path, self.follower, self._blocked_by_mover = None, None, True
 
     def _blockers(self, obstacles: np.ndarray, walls: np.ndarray) -> tuple[np.ndarray, bool]:
         """(rows of ``obstacles`` that block the remaining path, whether a wall does): module docstring."""
@@ -441,14 +473,11 @@ class CognitiveMCAPolicy(MCAPolicy):
                 if abs(proj.lateral) > cfg.max_lateral:
                     self._plan(obstacles, walls, replan=True)
                 elif len(blockers) and np.any(obstacles[blockers, 5:7] != 0.0):
-                    self._blocked_by_mover = True
-                    self.path, self.follower = None, None
+                    self._plan_round_movers(obstacles, walls)
                 elif len(blockers) or wall_hit:
                     self._plan(obstacles, walls, replan=True)
-            else:  # a mover blocked the plan: plan again once its way is clear
-                self._plan(obstacles, walls, replan=True)
-                if self.follower is not None and len(self._blockers(obstacles, walls)[0]):
-                    self.path, self.follower, self._blocked_by_mover = None, None, True
+            else:  # a mover blocked the plan: plan again
+                self._plan_round_movers(obstacles, walls)
         elif retrying:
             self._plan(obstacles, walls, replan=True)
         self._step += 1
