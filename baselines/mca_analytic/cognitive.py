@@ -18,22 +18,34 @@ Only the observation is read, as by the reactive policy:
   from the former next waypoint.
 * Map. The obstacle rows (the K nearest ellipses) are taken to the anchored frame. Static ones
   are remembered (the map grows as new ones come into the K nearest); moving ones are kept only
-  while observed.
+  while observed. The map has no walls: the walls of the current lidar scan
+  (:func:`scan_walls`) go to the planner and to the path check.
 * Waypoints. Only the current and the next waypoint are observed: the plan runs through those
   two, and a new plan is made from the current pose at every waypoint switch (when the next
   one comes into view).
 
+Following: the Frenet set-point of :mod:`~baselines.mca_analytic.frenet` (the closest point),
+tracked with :class:`CognitiveConfig` ``gains``; the path curvature fed to the law is read
+``preview`` seconds ahead, since the rate-limited steering lags the plan's.
+
 Replanning. Every ``check_period`` steps the remaining path (``check_horizon`` m of it) is
-tested against the map: a static ellipse grown by R_R + ``check_margin`` that covers a path
-sample, or a moving one, predicted at the time the vehicle reaches the sample (at the planned
-speed, capped by MCAConfig.prediction_horizon) and grown also by its speed times
-MCAConfig.reaction_time, blocks it. A static block is replanned at once; a moving one is left
-to the reactive MCA, whose prediction and merging (selection items 4-5) are built for movers,
-until the path is clear again, and then replanned from where the vehicle is. A vehicle more
-than ``max_lateral`` off its path replans too.
+tested against the map and the lidar's walls: a static ellipse grown by R_R + ``check_margin``
+that covers a path sample, a wall within that distance, or a moving ellipse, predicted at the
+time the vehicle reaches the sample (at the planned speed, capped by
+MCAConfig.prediction_horizon) and grown also by its speed times MCAConfig.reaction_time,
+blocks it. A static block is replanned at once. A moving one is replanned round the movers
+where the reactive MCA's prediction puts them (:meth:`CognitiveMCAPolicy._predicted_movers`);
+where that gives no plan, or one still blocked, the reactive MCA, whose prediction and merging
+(selection items 4-5) are built for movers, drives until a plan round them is found (tried
+every ``check_period`` steps). A vehicle more than ``max_lateral`` off its path replans too.
+Where the planner finds no valid plan, the reactive MCA drives and planning is tried again
+every ``retry_period`` steps; ``last_info`` says which (``fallback``, ``reason``).
 
 Final approach: within MCAConfig.final_approach_radius of the final waypoint the reactive
 MCA's final approach (stiff gains, stop on the target) drives.
+
+Determinism: the planner runs without a wall-clock budget (:func:`default_planner_config`), so
+an episode replays bit for bit (leaderboard ``verify``).
 """
 
 from __future__ import annotations
