@@ -8,8 +8,9 @@ Reads every run folder ``<root>/<env>__*`` (default root ``baselines/rl/checkpoi
 per-episode validation outcomes, and ``curves.csv`` beside it), groups the runs by method
 (``bc``, ``dagger``, ...; the ``method`` field, else the algorithm) and draws, for each method,
 the mean over seeds against the cumulative env steps (top row) and the cumulative wall-clock
-time (bottom row), with a 95% CI from the stratified bootstrap over seeds x validation
-layouts (:func:`mca_gym.evaluation.aggregate.stratified_bootstrap_ci`, the leaderboard's CI).
+time (bottom row), with the leaderboard's 95% CI: the stratified bootstrap of the
+(seeds, validation layouts) matrix, seeds resampled per layout
+(:func:`mca_gym.evaluation.aggregate.stratified_bootstrap_ci`).
 Every run of a method is evaluated on the same validation layouts, so round k of the seeds is
 one (seeds, layouts) matrix; its x position is the seeds' mean. A method with one round (BC)
 is one point with its CI. Runs without a per-round history (the shipped PPO and SAC
@@ -45,6 +46,7 @@ class Curve:
 
     method: str
     seeds: list[int]
+    layouts: list[int]
     x: dict[str, np.ndarray]
     y: dict[str, np.ndarray]
     low: dict[str, np.ndarray]
@@ -91,7 +93,7 @@ def method_curve(method: str, records: Sequence[dict[str, Any]], reps: int = 200
             scores = np.array([row["validation"][key] for row in rows], dtype=np.float64)  # (seeds, layouts)
             point, ci = stratified_bootstrap_ci(scores, np.mean, reps=reps, seed=k)
             y[key][k], low[key][k], high[key][k] = point[0], ci[0, 0], ci[1, 0]
-    return Curve(method, sorted(int(r["seed"]) for r in records), x, y, low, high)
+    return Curve(method, sorted(int(r["seed"]) for r in records), list(layouts.pop()), x, y, low, high)
 
 
 def expert_line(env_id: str, layouts: Sequence[int]) -> dict[str, float]:
@@ -113,6 +115,7 @@ def plot(curves: Sequence[Curve], out: Path, env_id: str, expert: dict[str, floa
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     fig, axes = plt.subplots(len(X_AXES), len(METRICS), figsize=(15, 8.5), squeeze=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -132,12 +135,21 @@ def plot(curves: Sequence[Curve], out: Path, env_id: str, expert: dict[str, floa
                 ax.axhline(expert[ykey], color="black", linestyle="--", linewidth=1, label="analytic MCA (expert)")
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
+            if xkey == "cumulative_env_steps":
+                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:.0f}k"))
             if ykey != "episode_steering_rate_rms_rad_s":
                 ax.set_ylim(-0.03, 1.03)
             ax.grid(alpha=0.3)
     axes[0][0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"{env_id}: learning curves on validation layouts (mean over seeds, 95% stratified-bootstrap CI over seeds x layouts)")
-    note = "Runs without a per-round history (not plotted): " + (", ".join(without) if without else "none")
+    n_layouts = len(curves[0].layouts)
+    fig.suptitle(
+        f"{env_id}: learning curves on the first {n_layouts} validation layouts, all episodes "
+        "(mean over seeds; 95% stratified-bootstrap CI, seeds resampled per layout, as in the leaderboard)"
+    )
+    note = (
+        "Wall-clock time: one CPU thread on the shared 2-core machine, validation included. "
+        "Runs without a per-round history (not plotted): " + (", ".join(without) if without else "none")
+    )
     fig.text(0.01, 0.005, note, fontsize=8, ha="left", va="bottom")
     fig.tight_layout(rect=(0, 0.03, 1, 0.96))
     out.parent.mkdir(parents=True, exist_ok=True)
