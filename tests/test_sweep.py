@@ -187,6 +187,15 @@ def test_sweep_writes_one_verifiable_entry_per_level(tmp_path):
     assert a != b
 
 
+def test_a_sweep_with_a_name_names_each_level_after_it(tmp_path):
+    evaluate(ENV, SEEKER, suite="validation", episodes=1, workers=1, out=tmp_path, progress=False, name="seeker")
+    nominal = (tmp_path / ENV / "seeker.json").read_text()
+    results = run_sweep(ENV, SEEKER, "reward_weights.time=-0.5", suite="validation", episodes=1, workers=1,
+                        out=tmp_path, progress=False, name="seeker")
+    assert [p.name for p, _ in results] == ["seeker@reward_weights.time=-0.5.json"]
+    assert (tmp_path / ENV / "seeker.json").read_text() == nominal  # the nominal entry is not touched
+
+
 def test_a_sweep_record_that_contradicts_the_env_kwargs_is_inconsistent(tmp_path):
     (path, entry), = run_sweep(ENV, SEEKER, "reward_weights.time=-0.5", suite="validation", episodes=1, workers=1,
                                out=tmp_path, progress=False)

@@ -25,6 +25,7 @@ from typing import Any
 from mca_gym.leaderboard.env_kwargs import (
     EnvKwargsError,
     format_value,
+    name_with,
     parse_env_kwargs,
     parse_path,
     path_name,
@@ -122,14 +123,17 @@ def run_sweep(
 
     spec = disturbance if isinstance(disturbance, SweepSpec) else parse_disturbance(disturbance)
     levels = sweep_levels(spec, env_kwargs)
-    for value, kwargs in zip(spec.values, levels):
+    names = [None if name is None else name_with(name, kwargs) for kwargs in levels]
+    for value, kwargs, level_name in zip(spec.values, levels, names):
         flag = f"{FLAG} {spec.name}={format_value(value)}"
-        check_level(env_id, policies, kwargs, suite=suite, episodes=episodes, out=out, name=name, force=force, flag=flag)
+        check_level(
+            env_id, policies, kwargs, suite=suite, episodes=episodes, out=out, name=level_name, force=force, flag=flag
+        )
     results = []
-    for value, kwargs in zip(spec.values, levels):
+    for value, kwargs, level_name in zip(spec.values, levels, names):
         results.append(
             evaluate(
-                env_id, policies, suite=suite, episodes=episodes, workers=workers, out=out, name=name,
+                env_id, policies, suite=suite, episodes=episodes, workers=workers, out=out, name=level_name,
                 progress=progress, backend=backend, ray_address=ray_address, force=force,
                 env_kwargs=kwargs, sweep=sweep_record(spec, value),
             )
