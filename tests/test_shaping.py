@@ -177,3 +177,14 @@ def test_training_with_shaping_wraps_the_train_env_only(tmp_path, monkeypatch, v
     ]  # fmt: skip
     assert rl_train.main(argv) == 0
     assert seen == [(4.0, 0.5, 0.98), (0.0, 0.0, 0.98)]  # the training env; the evaluation env has the wrapper at weight 0
+
+
+def test_shipped_tuned_yaml_files_load_as_complete_blocks() -> None:
+    """Every hyperparams/tuned/<algo>_<env>.yml is a complete block that train --hyperparams-file accepts."""
+    files = sorted((cfg.HYPERPARAMS_DIR / "tuned").glob("*.yml"))
+    assert files
+    for path in files:
+        algo, env_id = path.stem.split("_", 1)
+        params = cfg.load_hyperparams(algo, env_id, path)
+        assert {"policy", "n_timesteps", "normalize", "learning_rate"} <= set(params)
+        ApproachShapingConfig.from_mapping(params.get("approach_shaping", {}))

@@ -27,6 +27,7 @@ def test_one_tiny_trial_writes_the_study_the_table_and_a_loadable_yaml(tmp_path)
     rows = list(csv.DictReader(open(tmp_path / "study" / "trials.csv", encoding="utf-8")))
     assert len(rows) == 1 and rows[0]["state"] == "COMPLETE" and int(rows[0]["env_steps"]) >= 128
     assert 0.0 <= float(rows[0]["value"]) <= 1.0
+    assert (tmp_path / "best.trials.csv").read_text(encoding="utf-8") == (tmp_path / "study" / "trials.csv").read_text(encoding="utf-8")
     block = yaml.safe_load(best.read_text(encoding="utf-8"))["MCAWaypoint-v0"]
     assert set(block) >= {"learning_rate", "gamma", "approach_shaping"}
     params = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", best)  # usable by train --hyperparams-file

@@ -10,7 +10,8 @@ the same ``--study-dir`` continues it (``load_if_exists``) until ``--trials`` tr
 
 Results: ``<study-dir>/trials.csv`` (every trial: its parameters, state, value) and the best
 trial's hyperparameters as a YAML file usable with ``python -m baselines.rl.train
---hyperparams-file``, by default ``baselines/rl/hyperparams/tuned/<algo>_<env>.yml``.
+--hyperparams-file``, by default ``baselines/rl/hyperparams/tuned/<algo>_<env>.yml``, with a
+copy of the table beside it (``<algo>_<env>.trials.csv``).
 
     python -m baselines.rl.tune --algo ppo --env MCAWaypoint-v0 --trials 20 --budget 200000
 
@@ -258,6 +259,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.best_out or HYPERPARAMS_DIR / "tuned" / f"{args.algo}_{args.env}.yml")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(best_yaml(study, args.algo, args.env, args), encoding="utf-8")
+    write_trials_csv(study, out.with_suffix(".trials.csv"))  # the study's table beside the YAML
     best = study.best_trial
     print(f"best trial {best.number}: validation score {best.value:.3f} ({len(complete)} complete trials); wrote {out}")
     return 0
