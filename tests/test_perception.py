@@ -11,7 +11,7 @@ import pytest
 import mca_gym  # noqa: F401  (registers the envs)
 from baselines.mca_analytic import MCAPolicy
 from baselines.mca_analytic.perception import LidarMCAPolicy, PerceptionConfig
-from baselines.mca_analytic.perception.clustering import scan_points, segment
+from baselines.mca_analytic.perception.clustering import scan_points, segment, split_walls
 from baselines.mca_analytic.perception.ellipse_fit import Ellipse, fit_enclosing_ellipse
 from baselines.mca_analytic.perception.odometry import dead_reckon, to_world
 from baselines.mca_analytic.perception.tracking import ObstacleTracker
@@ -263,3 +263,28 @@ def test_bad_perception_argument_is_refused():
     u = env.unwrapped
     with pytest.raises(ValueError, match="perception"):
         LidarMCAPolicy(u.observation_layout, u.vehicle_params, perception={"margin": 0.1})
+
+
+def test_wall_points_are_dropped_and_an_obstacle_beside_the_wall_kept():
+    # An ellipse 0.3 m off a wall that runs along the view: one cluster of both, split into the obstacle alone.
+    obstacles = [Obstacle((4.0, 2.1), (1.0, 0.6), 0.0)]
+    world = World(obstacles, [((-10.0, 3.0), (20.0, 3.0))], [(0.0, 0.0, 0.0)], VehicleParams(), 0.1, 2)
+    lidar = Lidar(36, 10.0)
+    pts, rays = scan_points(lidar.scan(world), lidar.relative_angles, 10.0)
+    on_obstacle = np.abs(pts[:, 1] - 3.0) > 1e-6
+    (mixed,) = [c for c in segment(pts, rays, 36) if on_obstacle[c].any()]
+    assert (~on_obstacle[mixed]).sum() >= 3  # the segmentation alone joins them
+    parts, wall = split_walls(pts, mixed)
+    assert sorted(np.concatenate(parts).tolist()) == np.flatnonzero(on_obstacle).tolist()
+    assert not on_obstacle[wall].any()
+
+
+def test_fit_of_most_of_an_outline_is_tight():
+    # Two thirds of the outline seen (the far side missing): the tightest enclosing candidate.
+    true = Ellipse(50.5, -23.15, 1.72, 1.51, 0.57)
+    pts = outline(true, np.linspace(-0.6, 3.6, 40))
+    fit, coverage = fit_enclosing_ellipse(pts, np.full(40, 0.15), np.array([45.0, -20.0]))
+    assert coverage >= 0.6
+    assert fit.normalized_radius(pts).max() <= 1.0 + 1e-9
+    assert math.hypot(fit.x - true.x, fit.y - true.y) < 0.1
+    assert abs(fit.a - true.a) < 0.1 and abs(fit.b - true.b) < 0.1

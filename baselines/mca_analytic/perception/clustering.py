@@ -10,6 +10,9 @@ The threshold grows with the range, since neighbouring rays on one surface lie a
 below the 4 m the layouts keep between any two static obstacles (the generator's
 ``PASS_GAP``), so points of two obstacles never join; one obstacle split in two (a grazing
 ray) is joined again by the tracker, whose gate takes both pieces to the same track.
+
+Walls are told apart by their straightness (:func:`split_walls`): an obstacle next to a wall
+can fall into the wall's cluster, and is cut out of it.
 """
 
 from __future__ import annotations

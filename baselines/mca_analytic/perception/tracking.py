@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from baselines.mca_analytic.perception.clustering import jump_threshold
+from baselines.mca_analytic.perception.clustering import WALL_SPAN, jump_threshold
 from baselines.mca_analytic.perception.ellipse_fit import (
     Ellipse,
     enclose,
@@ -73,7 +73,8 @@ class PerceptionConfig:
     max_points: int = 600
     """Most points a track keeps."""
     wall_std: float = 0.03
-    """A track whose points deviate less than this from a line (std), over more than 1 m, is a wall."""
+    """A track whose points deviate less than this from a line (std), over more than
+    :data:`~.clustering.WALL_SPAN`, is a wall."""
     max_half_length: float = 4.0
     """A track longer than twice this is a wall (longer than any obstacle modelled as an ellipse)."""
     position_std: float = 0.05
@@ -170,7 +171,8 @@ class Track:
         xy, w = pts[:, :2], pts[:, 2]
         _, var, axes = weighted_axes(xy, w)
         length = float(np.ptp(xy @ axes[:, 0]))
-        self.wall = (len(xy) >= 3 and length > 1.0 and math.sqrt(var[1]) < cfg.wall_std) or length > 2.0 * cfg.max_half_length
+        line = len(xy) >= 3 and length > WALL_SPAN and math.sqrt(var[1]) < cfg.wall_std
+        self.wall = line or length > 2.0 * cfg.max_half_length
         if self.wall:
             self.state = self.cov = self.published = None
             return
