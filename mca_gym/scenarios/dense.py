@@ -18,8 +18,8 @@ A dense layout is drawn in three stages from the layout's own generator:
 3. **Moving obstacles** cross the route at constant velocity, slow ones (0.2-0.5 m/s) and fast
    ones (0.8-1.3 m/s), timed to meet the vehicle where it is expected to be.
 
-Guarantees (checked on every layout; a draw that fails one is drawn again, see
-tests/test_dense.py):
+Guarantees (checked on every candidate obstacle, which is left out where it fails one; the
+movers are dropped, last first, until the schedule fits; see tests/test_dense.py):
 
 - every point of the route lies at least W / 2 from every static obstacle's ellipse (and from
   its physics polygon), so every gap the route passes through is at least W wide, and the
