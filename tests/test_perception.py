@@ -251,7 +251,8 @@ def test_bad_map_flag_is_one_clear_error(sensors, field):
 @pytest.mark.parametrize(
     "kwargs, field",
     [({"margin": -0.1}, "margin"), ({"aspect_prior": 0.0}, "aspect_prior"), ({"grid": float("nan")}, "grid"),
-     ({"max_points": 2}, "max_points"), ({"full_coverage": 1.5}, "full_coverage"), ({"process_std": "x"}, "process_std")],
+     ({"max_points": 2}, "max_points"), ({"full_coverage": 1.5}, "full_coverage"), ({"process_std": "x"}, "process_std"),
+     ({"miss_band": 0.0}, "miss_band")],
 )
 def test_bad_perception_config_is_one_clear_error(kwargs, field):
     with pytest.raises(ValueError, match=f"PerceptionConfig.{field}"):
@@ -288,3 +289,17 @@ def test_fit_of_most_of_an_outline_is_tight():
     assert fit.normalized_radius(pts).max() <= 1.0 + 1e-9
     assert math.hypot(fit.x - true.x, fit.y - true.y) < 0.1
     assert abs(fit.a - true.a) < 0.1 and abs(fit.b - true.b) < 0.1
+
+
+def test_rays_pulled_below_the_range_by_noise_are_misses():
+    # Nothing in view, ranges noisy (0.03 m std, clipped to the range): no point, no obstacle.
+    rng = np.random.default_rng(3)
+    from baselines.mca_analytic.perception import ObstacleEstimator
+
+    est = ObstacleEstimator(36, 10.0, VehicleParams(), 0.1)
+    for _ in range(20):
+        est.observe((1.0, 0.0), np.clip(10.0 + rng.normal(0.0, 0.03, 36), 0.0, 10.0))
+    assert est.tracker.tracks == []
+    assert not est.obstacle_rows(5)[1].any()
+    pts, _ = scan_points(np.array([9.95, 9.85, 5.0]), np.zeros(3), 10.0, miss_band=0.1)
+    assert len(pts) == 2

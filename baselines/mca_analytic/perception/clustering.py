@@ -27,14 +27,17 @@ JUMP_MAX = 3.0
 """Largest jump threshold, in m (below the layouts' 4 m gap between obstacles)."""
 
 
-def scan_points(ranges: np.ndarray, angles: np.ndarray, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+def scan_points(
+    ranges: np.ndarray, angles: np.ndarray, max_range: float, miss_band: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray]:
     """Points (n, 2), in m in the scan's frame, and ray indices (n,) of the rays that hit something.
 
-    A ray hits when its range is below ``max_range`` (by more than 1 mm, the float32 rounding
-    of the observation).
+    A ray hits when its range is below ``max_range - miss_band`` (m): at least the float32
+    rounding of the observation (1 mm), and more where range noise can pull a ray that returned
+    nothing below its maximum.
     """
     r = np.asarray(ranges, dtype=float)
-    hit = np.flatnonzero(r < max_range - 1e-3)
+    hit = np.flatnonzero(r < max_range - miss_band)
     rr, phi = r[hit], np.asarray(angles, dtype=float)[hit]
     return np.column_stack((rr * np.cos(phi), rr * np.sin(phi))), hit
 

@@ -47,7 +47,7 @@ class ObstacleEstimator:
         if self._last_ego is not None:
             self.pose = dead_reckon(self.pose, self._last_ego, ego, self.params, self.period)
         self._last_ego = ego
-        points, rays = scan_points(ranges, self.angles, self.max_range)
+        points, rays = scan_points(ranges, self.angles, self.max_range, self.tracker.config.miss_band)
         groups = [part for g in segment(points, rays, self.n_rays) for part in split_walls(points, g)[0]]
         world = to_world(self.pose, points) if len(points) else points
         r = np.hypot(points[:, 0], points[:, 1])

@@ -61,6 +61,11 @@ class PerceptionConfig:
     """Enclosing margin added to both semi-axes of every published ellipse."""
     gate: float = 2.0
     """Largest association gate: distance from a cluster to a track's nearest point."""
+    miss_band: float = 0.1
+    """A ray within this of the lidar's range returned nothing: range noise pulls the rays that
+    returned nothing below the range, and 0.1 m is above 3 std of a 0.03 m noise (validation:
+    with 1 mm, a 0.01 m noise made phantom obstacles all round, 4 successes in 20; with 0.1 m,
+    20 in 20 at 0.01 and 0.03 m). Without noise, a return in the last 0.1 m is taken a step later."""
     aspect_prior: float = 0.7
     """b / a assumed for the unseen back of an obstacle seen from one side (the middle of the
     generator's 0.4-1 range)."""
@@ -85,7 +90,7 @@ class PerceptionConfig:
     """Random walk of the centre and semi-axes (m) and of the angle (rad) per step."""
 
     def __post_init__(self) -> None:
-        for name in ("margin", "gate", "min_axis", "grid", "wall_std", "max_half_length", "position_std", "unseen_std", "process_std"):
+        for name in ("margin", "gate", "miss_band", "min_axis", "grid", "wall_std", "max_half_length", "position_std", "unseen_std", "process_std"):
             check_number(getattr(self, name), f"PerceptionConfig.{name}", 0.0, 100.0, low_open=name not in ("margin", "wall_std"))
         check_number(self.aspect_prior, "PerceptionConfig.aspect_prior", 0.0, 1.0, low_open=True)
         check_number(self.full_coverage, "PerceptionConfig.full_coverage", 0.0, 1.0, low_open=True)
