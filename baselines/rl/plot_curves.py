@@ -109,6 +109,15 @@ def expert_line(env_id: str, layouts: Sequence[int]) -> dict[str, float]:
     return {key: float(np.mean(got[key])) for key, _ in METRICS}
 
 
+def _runs_by_method(names: Sequence[str]) -> str:
+    """``ppo (3 runs), sac (3 runs)`` from run names ``<env>__<method>__s<seed>``."""
+    counts: dict[str, int] = defaultdict(int)
+    for name in names:
+        parts = name.split("__")
+        counts[parts[1] if len(parts) > 2 else name] += 1
+    return ", ".join(f"{m} ({n} run{'s' if n > 1 else ''})" for m, n in sorted(counts.items()))
+
+
 def plot(curves: Sequence[Curve], out: Path, env_id: str, expert: dict[str, float] | None, without: Sequence[str]) -> None:
     """Draw the 2 x 3 figure (x: env steps, wall time; y: success, collisions, steering rate) to ``out``."""
     import matplotlib
@@ -148,7 +157,7 @@ def plot(curves: Sequence[Curve], out: Path, env_id: str, expert: dict[str, floa
     )
     note = (
         "Wall-clock time: one CPU thread on the shared 2-core machine, validation included. "
-        "Runs without a per-round history (not plotted): " + (", ".join(without) if without else "none")
+        "Runs without a per-round history (not plotted): " + (_runs_by_method(without) if without else "none")
     )
     fig.text(0.01, 0.005, note, fontsize=8, ha="left", va="bottom")
     fig.tight_layout(rect=(0, 0.03, 1, 0.96))
