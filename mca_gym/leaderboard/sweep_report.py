@@ -271,7 +271,9 @@ def breaking_text(sweep: Sweep) -> str:
     parts = []
     for policy, entries in sweep.curves.items():
         points = breaking_points(entries, nominal)
-        if points:
+        if points and _order(points[0]) == _order(nominal):
+            parts.append(f"`{policy}` is below it already at the nominal level")
+        elif points:
             parts.append(f"`{policy}` at {' and '.join(f'{sweep.name} = {_level_text(p)}' for p in points)}")
         else:
             top = max((level(e) for e in entries), key=lambda v: abs(_order(v) - _order(nominal)))
