@@ -1,9 +1,7 @@
 """Distances from many points to the obstacles seen in one observation, vectorized.
 
-:func:`ellipse_distances` is the exact point-to-ellipse distance of
-:func:`mca_gym.simulator.geometry.point_ellipse_distance` (D. Eberly, "Distance from a point to an
-ellipse", 2013) over arrays: the same monotone root of one variable, found by a fixed number of
-bisection steps (60 halve the bracket below 1e-17 of its width, as exact as the scalar loop).
+:func:`ellipse_distances` is :func:`mca_gym.simulator.geometry.ellipse_distances`, the exact
+point-to-ellipse distance (D. Eberly, "Distance from a point to an ellipse", 2013) over arrays;
 :func:`obstacle_clearance` adds the lidar returns, which also see the walls.
 """
 
@@ -11,38 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Bisection steps of :func:`ellipse_distances`.
-BISECTION_STEPS = 60
-
-
-def ellipse_distances(points: np.ndarray, ellipses: np.ndarray) -> np.ndarray:
-    """(N, n) distances in m from N points (N, 2) to n ellipses (n, 5) = (x, y, a, b, Omega); 0 inside."""
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    ellipses = np.asarray(ellipses, dtype=float).reshape(-1, 5)
-    if not len(points) or not len(ellipses):
-        return np.zeros((len(points), len(ellipses)))
-    h, k, a, b, om = (ellipses[:, i][None, :] for i in range(5))
-    c, s = np.cos(om), np.sin(om)
-    dx, dy = points[:, :1] - h, points[:, 1:] - k
-    lx, ly = np.abs(c * dx + s * dy), np.abs(-s * dx + c * dy)
-    swap = a < b  # the major axis along x
-    a, b, lx, ly = np.where(swap, b, a), np.where(swap, a, b), np.where(swap, ly, lx), np.where(swap, lx, ly)
-    a, b = np.broadcast_to(a, lx.shape), np.broadcast_to(b, lx.shape)
-    b = np.maximum(b, 1e-12)
-    z0, z1 = lx / a, ly / b
-    inside = z0 * z0 + z1 * z1 <= 1.0
-    r0 = (a / b) ** 2
-    n0 = r0 * z0
-    lo = np.zeros_like(lx)
-    hi = np.maximum(np.hypot(n0, z1) - 1.0, 0.0)
-    for _ in range(BISECTION_STEPS):
-        t = 0.5 * (lo + hi)
-        g = (n0 / (t + r0)) ** 2 + (z1 / (t + 1.0)) ** 2 - 1.0
-        lo = np.where(g > 0.0, t, lo)
-        hi = np.where(g > 0.0, hi, t)
-    t = 0.5 * (lo + hi)
-    d = np.hypot(r0 * lx / (t + r0) - lx, ly / (t + 1.0) - ly)
-    return np.where(inside, 0.0, d)
+from mca_gym.simulator.geometry import ellipse_distances
 
 
 def obstacle_clearance(points: np.ndarray, ellipses: np.ndarray, lidar_points: np.ndarray, far: float) -> np.ndarray:

@@ -87,34 +87,48 @@ def point_ellipse_distance(
     return math.hypot(nx - lx, ny - ly)
 
 
-ELLIPSE_BISECTION_STEPS = 40
-"""Bisection steps of :func:`points_ellipse_distances`: they shrink the bracket of the root to
-1e-12 of its width (its width is below (a / b)^2 d / b for a point at d from the centre)."""
+ELLIPSE_BISECTION_STEPS = 60
+"""Bisection steps of :func:`ellipse_distances`: 60 halve the bracket of the root below 1e-17 of
+its width, as exact as the scalar loop of :func:`point_ellipse_distance`."""
 
 
-def points_ellipse_distances(
-    points: np.ndarray, center: tuple[float, float], axes: tuple[float, float], angle: float
-) -> np.ndarray:
-    """:func:`point_ellipse_distance` for many points (N, 2) at once: (N,) distances in m, 0 inside.
+def ellipse_distances(points: np.ndarray, ellipses: np.ndarray) -> np.ndarray:
+    """(N, n) distances in m from N points (N, 2) to n ellipses (n, 5) = (x, y, a, b, Omega); 0 inside.
 
-    The same monotone root (Eberly, 2013), by a fixed number of bisection steps over the array.
+    :func:`point_ellipse_distance` over arrays (Eberly, 2013): the same monotone root of one
+    variable, by a fixed number of bisection steps.
     """
-    c, s = math.cos(angle), math.sin(angle)
-    dx, dy = points[:, 0] - center[0], points[:, 1] - center[1]
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    ellipses = np.asarray(ellipses, dtype=float).reshape(-1, 5)
+    if not len(points) or not len(ellipses):
+        return np.zeros((len(points), len(ellipses)))
+    h, k, a, b, om = (ellipses[:, i][None, :] for i in range(5))
+    c, s = np.cos(om), np.sin(om)
+    dx, dy = points[:, :1] - h, points[:, 1:] - k
     lx, ly = np.abs(c * dx + s * dy), np.abs(-s * dx + c * dy)
-    a, b = float(axes[0]), float(axes[1])
-    if a < b:  # the major axis along x
-        a, b, lx, ly = b, a, ly, lx
+    swap = a < b  # the major axis along x
+    a, b, lx, ly = np.where(swap, b, a), np.where(swap, a, b), np.where(swap, ly, lx), np.where(swap, lx, ly)
+    a, b = np.broadcast_to(a, lx.shape), np.broadcast_to(b, lx.shape)
+    b = np.maximum(b, 1e-12)
     z0, z1 = lx / a, ly / b
+    inside = z0 * z0 + z1 * z1 <= 1.0
     r0 = (a / b) ** 2
     n0 = r0 * z0
     lo = np.zeros_like(lx)
     hi = np.maximum(np.hypot(n0, z1) - 1.0, 0.0)
     for _ in range(ELLIPSE_BISECTION_STEPS):
         t = 0.5 * (lo + hi)
-        outside = (n0 / (t + r0)) ** 2 + (z1 / (t + 1.0)) ** 2 > 1.0
-        lo = np.where(outside, t, lo)
-        hi = np.where(outside, hi, t)
+        g = (n0 / (t + r0)) ** 2 + (z1 / (t + 1.0)) ** 2 - 1.0
+        lo = np.where(g > 0.0, t, lo)
+        hi = np.where(g > 0.0, hi, t)
     t = 0.5 * (lo + hi)
     d = np.hypot(r0 * lx / (t + r0) - lx, ly / (t + 1.0) - ly)
-    return np.where(z0 * z0 + z1 * z1 <= 1.0, 0.0, d)
+    return np.where(inside, 0.0, d)
+
+
+
+def points_ellipse_distances(
+    points: np.ndarray, center: tuple[float, float], axes: tuple[float, float], angle: float
+) -> np.ndarray:
+    """(N,) distances in m from N points (N, 2) to one ellipse, 0 inside (:func:`ellipse_distances`)."""
+    return ellipse_distances(points, np.array([[center[0], center[1], axes[0], axes[1], angle]]))[:, 0]
