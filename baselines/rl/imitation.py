@@ -52,6 +52,9 @@ A run writes ``<out>/<env>__<method>__s<seed>/``:
 - ``training.json``: expert, expert queries, env steps, rounds, wall time, the per-round
   history, hyperparameters, versions.
 
+The env-specific parts (the collection envs, the expert, the validation) are a :class:`Family`:
+:data:`WAYPOINT` here, the formation followers' in ``baselines.rl.imitation_formation``.
+
 Rerunning the same command continues a stopped run from its last finished round (a larger
 ``--rounds`` extends a finished DAgger run); every round draws its layouts and random numbers
 from (seed, round), so a resumed run ends with the same weights as an uninterrupted one.
@@ -87,8 +90,10 @@ CAN_CHANGE_ON_RESUME = ("rounds", "verbose", "torch_threads")
 CURVE_FIELDS = (
     "round", "env_steps", "expert_queries", "wall_time_s", "dataset_size", "beta", "loss_after",
     "val_episodes", "val_success_rate", "val_collision_rate", "val_timeout_rate", "val_steering_rate_rms_rad_s",
+    "val_formation_error_rms_m",
 )
-"""Columns of ``curves.csv`` (env steps, expert queries and wall time are cumulative)."""
+"""Columns of ``curves.csv`` (env steps, expert queries and wall time are cumulative; the formation
+error is empty for single-vehicle runs)."""
 
 
 @dataclass
@@ -400,16 +405,21 @@ def validate(act: Callable[[np.ndarray], np.ndarray], env_id: str, layouts: Sequ
     rates = [rms(steering_rate(np.array(g), env.unwrapped.control_period)) for g, env in zip(steering, envs)]
     for env in envs:
         env.close()
-    n = len(envs)
+    return validation_summary(success, collision, rates, steps)
+
+
+def validation_summary(success: Sequence[bool], collision: Sequence[bool], rates: Sequence[float], env_steps: int) -> dict[str, Any]:
+    """The figures of :func:`validate` from the per-episode outcomes and RMS steering rates."""
+    n = len(success)
     return {
         "episodes": n,
         "success_rate": sum(success) / n,
         "collision_rate": sum(collision) / n,
         "timeout_rate": sum(not (s or c) for s, c in zip(success, collision)) / n,
         "steering_rate_rms_rad_s": float(np.mean(rates)),
-        "env_steps": steps,
-        "episode_success": success,
-        "episode_collision": collision,
+        "env_steps": env_steps,
+        "episode_success": list(success),
+        "episode_collision": list(collision),
         "episode_steering_rate_rms_rad_s": [float(r) for r in rates],
     }
 
@@ -442,7 +452,7 @@ def curve_row(row: dict[str, Any]) -> dict[str, Any]:
         "beta": row["beta"],
         "loss_after": row["loss_after"],
     }
-    for key in ("episodes", "success_rate", "collision_rate", "timeout_rate", "steering_rate_rms_rad_s"):
+    for key in ("episodes", "success_rate", "collision_rate", "timeout_rate", "steering_rate_rms_rad_s", "formation_error_rms_m"):
         out[f"val_{key}"] = val.get(key, "")
     return out
 
@@ -523,13 +533,57 @@ def _save_round(run_dir: Path, model, got: Collection, k: int, history: Sequence
 
 
 # ---------------------------------------------------------------------- run
-def train(args: ImitationArgs) -> Path:
-    """Run (or continue) BC or DAgger; writes the run folder described in the module docstring; returns it."""
-    check_args(args)
+@dataclass(frozen=True)
+class Family:
+    """The env-specific parts of a run; :func:`train` does the rest (rounds, fitting, files).
+
+    :data:`WAYPOINT` is the MCAWaypoint family's; ``baselines.rl.imitation_formation`` has the
+    formation followers'. ``env_kwargs`` are the YAML's ``env_kwargs``.
+    """
+
+    expert: str
+    """Import path of the expert, recorded in ``training.json``."""
+    check: Callable[[ImitationArgs], None]
+    """ConfigError naming the first bad field."""
+    make_venv: Callable[[ImitationArgs, dict], Any]
+    """(args, env_kwargs) -> an SB3 VecEnv of raw flat observations on train layouts."""
+    make_expert: Callable[[ImitationArgs, dict], Any]
+    """(args, env_kwargs) -> the expert: batched ``predict(obs)`` and ``last_modes``."""
+    validate: Callable[..., dict[str, Any]]
+    """(act, env_id, layouts, env_kwargs) -> the validation figures of :func:`validate`."""
+    agents_per_episode: Callable[[dict], int] = lambda env_kwargs: 1
+    """Vector-env entries one episode occupies (its followers); episode counts are in episodes."""
+    record: dict[str, Any] = field(default_factory=dict)
+    """Extra fields of ``training.json`` (e.g. the expert's settings)."""
+
+
+def _waypoint_venv(args: ImitationArgs, env_kwargs: dict):
+    from baselines.rl import envs as envs_mod
+
+    return envs_mod.make_vec_env(args.env, args.n_envs, args.seed, envs_mod.TRAIN_SEED_SET, env_kwargs, args.vec_env)
+
+
+def _waypoint_expert(args: ImitationArgs, env_kwargs: dict):
     import gymnasium as gym
-    import torch
 
     from baselines.mca_analytic import MCAPolicy
+    from baselines.rl import envs as envs_mod
+
+    expert_env = gym.make(args.env, **envs_mod.env_kwargs_for(args.env, envs_mod.TRAIN_SEED_SET, env_kwargs))
+    expert = MCAPolicy.from_env(expert_env)
+    expert_env.close()
+    return expert
+
+
+def train(args: ImitationArgs, family: Family | None = None) -> Path:
+    """Run (or continue) BC or DAgger; writes the run folder described in the module docstring; returns it.
+
+    ``family``: the env-specific parts (default :data:`WAYPOINT`).
+    """
+    family = family or WAYPOINT
+    family.check(args)
+    import torch
+
     from baselines.rl import envs as envs_mod
     from baselines.rl.callbacks import write_json
     from baselines.rl.train import git_commit, package_versions
@@ -550,10 +604,9 @@ def train(args: ImitationArgs) -> Path:
 
     params = cfg.load_hyperparams("ppo", args.env, None, list(args.hyperparams))
     env_kwargs = params.get("env_kwargs") or {}
-    venv = envs_mod.make_vec_env(args.env, args.n_envs, args.seed, envs_mod.TRAIN_SEED_SET, env_kwargs, args.vec_env)
-    expert_env = gym.make(args.env, **envs_mod.env_kwargs_for(args.env, envs_mod.TRAIN_SEED_SET, env_kwargs))
-    expert = MCAPolicy.from_env(expert_env)
-    expert_env.close()
+    venv = family.make_venv(args, env_kwargs)
+    expert = family.make_expert(args, env_kwargs)
+    agents = family.agents_per_episode(env_kwargs)
     model = make_learner(venv, params, args.seed)
     layouts = envs_mod.validation_layouts(args.n_eval_episodes) if args.n_eval_episodes > 0 else []
 
@@ -567,7 +620,8 @@ def train(args: ImitationArgs) -> Path:
         "policy_spec": f"sb3:ppo:{run_dir / 'model.zip'}",
         "model": "model.zip",
         "vecnormalize": "vecnormalize.pkl",
-        "expert": EXPERT,
+        "expert": family.expert,
+        **family.record,
         "loss": args.loss,
         "observation_format": "flat",
         "train_seed_set": envs_mod.TRAIN_SEED_SET,
@@ -598,9 +652,9 @@ def train(args: ImitationArgs) -> Path:
         beta = round_beta(args, k)
         venv.seed(round_seed(args.seed, k))
         if k == 0:
-            got = collect(venv, expert, None, args.demos, max_steps=args.max_steps, rng=rng)
+            got = collect(venv, expert, None, args.demos * agents, max_steps=args.max_steps, rng=rng)
         else:
-            got = collect(venv, expert, lambda o: learner_actions(model, o), args.round_episodes, beta, args.max_steps, rng)
+            got = collect(venv, expert, lambda o: learner_actions(model, o), args.round_episodes * agents, beta, args.max_steps, rng)
         data.extend(got.data)
         totals["env_steps"] += got.env_steps
         totals["expert_queries"] += got.expert_queries
@@ -610,7 +664,7 @@ def train(args: ImitationArgs) -> Path:
         row: dict[str, Any] = {
             "round": k,
             "beta": beta,
-            "episodes": got.episodes,
+            "episodes": got.episodes // agents,
             "env_steps": got.env_steps,
             "expert_queries": got.expert_queries,
             "expert_actions_executed": got.expert_executed,
@@ -623,7 +677,7 @@ def train(args: ImitationArgs) -> Path:
             "train_time_s": round(time.time() - started, 2),
         }
         if layouts:
-            row["validation"] = validate(lambda o: learner_actions(model, o), args.env, layouts, env_kwargs)
+            row["validation"] = family.validate(lambda o: learner_actions(model, o), args.env, layouts, env_kwargs)
             totals["eval_env_steps"] += row["validation"]["env_steps"]
         wall += time.time() - started
         row["wall_time_s"] = round(wall, 2)
@@ -638,7 +692,7 @@ def train(args: ImitationArgs) -> Path:
         if args.verbose:
             val = row.get("validation", {})
             print(
-                f"round {k}: {got.episodes} episodes, {got.env_steps} steps, dataset {len(data)}, loss {before:.3f} -> {after:.3f}"
+                f"round {k}: {got.episodes // agents} episodes, {got.env_steps} steps, dataset {len(data)}, loss {before:.3f} -> {after:.3f}"
                 + (f", validation success {val['success_rate']:.2f} collisions {val['collision_rate']:.2f}"
                    f" steering rate {val['steering_rate_rms_rad_s']:.3f} rad/s" if val else "")
                 + f", {row['wall_time_s']:.0f} s",
@@ -650,17 +704,21 @@ def train(args: ImitationArgs) -> Path:
     return run_dir
 
 
+WAYPOINT = Family(expert=EXPERT, check=check_args, make_venv=_waypoint_venv, make_expert=_waypoint_expert, validate=validate)
+"""The MCAWaypoint family: :class:`baselines.mca_analytic.MCAPolicy` on the flat observation."""
+
+
 # ---------------------------------------------------------------------- CLI
-def build_parser() -> argparse.ArgumentParser:
-    """One ``--kebab-case`` flag per field of :class:`ImitationArgs` (help from its docstrings)."""
-    parser = argparse.ArgumentParser(
-        prog="python -m baselines.rl.imitation",
-        description="Behaviour cloning and DAgger of the analytic MCA on an SB3 PPO policy.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    helps = cfg.field_help(ImitationArgs)
+def build_parser(
+    cls: type = ImitationArgs,
+    prog: str = "python -m baselines.rl.imitation",
+    description: str = "Behaviour cloning and DAgger of the analytic MCA on an SB3 PPO policy.",
+) -> argparse.ArgumentParser:
+    """One ``--kebab-case`` flag per field of ``cls`` (:class:`ImitationArgs` or a subclass; help from the docstrings)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    helps = {k: v for c in reversed(cls.__mro__) if dataclasses.is_dataclass(c) for k, v in cfg.field_help(c).items()}
     types = {"int": int, "float": float, "str": str, "int | None": int, "str | None": str}
-    for f in dataclasses.fields(ImitationArgs):
+    for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
         kwargs: dict[str, Any] = {"dest": f.name, "default": default, "help": helps.get(f.name, "").replace("%", "%%")}
         if f.name == "hyperparams":
@@ -673,11 +731,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = ImitationArgs(**vars(parser.parse_args(argv)))
+def main(argv: Sequence[str] | None = None, family: Family | None = None, parser: argparse.ArgumentParser | None = None,
+         cls: type = ImitationArgs) -> int:
+    """Entry point (``family``, ``parser`` and ``cls``: another env family's CLI); exit 2 with one line on a bad argument."""
+    parser = parser or build_parser()
+    args = cls(**vars(parser.parse_args(argv)))
     try:
-        run_dir = train(args)
+        run_dir = train(args, family)
     except ConfigError as exc:
         parser.error(str(exc))
     print(f"{run_dir}: evaluate with mca-leaderboard evaluate --env {args.env} --policy sb3:ppo:{run_dir / 'model.zip'} --suite validation")
