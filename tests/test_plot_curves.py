@@ -62,3 +62,21 @@ def test_find_runs_groups_by_method_and_names_runs_without_history(tmp_path):
     out = tmp_path / "curves.png"
     pc.plot(curves, out, "MCAWaypoint-v0", {"episode_success": 1.0, "episode_collision": 0.0, "episode_steering_rate_rms_rad_s": 0.2}, without)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_formation_runs_get_the_formation_error_curve_and_waypoint_runs_do_not(tmp_path):
+    a, b = _record(1), _record(2, rounds=((1, 1), (0, 1)))
+    assert pc.metrics_of([a, b]) == pc.METRICS
+    for record, errors in ((a, ((0.2, 0.4), (0.1, 0.3))), (b, ((0.4, 0.6), (0.3, 0.1)))):
+        for row, e in zip(record["round_history"], errors):
+            row["validation"]["episode_formation_error_rms_m"] = list(e)
+    metrics = pc.metrics_of([a, b])
+    assert metrics == (*pc.METRICS, pc.FORMATION_ERROR)
+    c = pc.method_curve("dagger", [a, b], reps=200, metrics=metrics)
+    np.testing.assert_allclose(c.y["episode_formation_error_rms_m"], [0.4, 0.2])
+    del b["round_history"][1]["validation"]["episode_formation_error_rms_m"]  # one round without it: left out
+    assert pc.metrics_of([a, b]) == pc.METRICS
+    out = tmp_path / "curves.png"
+    expert = {"episode_success": 1.0, "episode_collision": 0.0, "episode_steering_rate_rms_rad_s": 0.2, "episode_formation_error_rms_m": 0.17}
+    pc.plot([c], out, "formation_v0", expert, [], metrics)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

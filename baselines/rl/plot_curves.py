@@ -2,6 +2,7 @@
 
     python -m baselines.rl.plot_curves --env MCAWaypoint-v0
     # -> leaderboards/MCAWaypoint-v0__learning_curves.png
+    python -m baselines.rl.plot_curves --env formation_v0   # + the RMS formation error
 
 Reads every run folder ``<root>/<env>__*`` (default root ``baselines/rl/checkpoints``) that has a
 ``training.json`` with a per-round history (``baselines.rl.imitation`` writes one, with the
@@ -37,6 +38,10 @@ METRICS = (
     ("episode_steering_rate_rms_rad_s", "RMS steering rate (rad/s)"),
 )
 """Per-episode validation outcomes plotted, with their axis labels."""
+FORMATION_ERROR = ("episode_formation_error_rms_m", "RMS formation error (m)")
+"""Plotted too when every round of every run has it (the formation followers, ``baselines.rl.imitation_formation``)."""
+RATES = ("episode_success", "episode_collision")
+"""Metrics drawn on a [0, 1] axis."""
 X_AXES = (("cumulative_env_steps", "env steps (training, cumulative)"), ("wall_time_s", "wall-clock time (s, cumulative)"))
 
 
@@ -69,7 +74,13 @@ def find_runs(root: Path, env_id: str) -> tuple[dict[str, list[dict[str, Any]]],
     return dict(grouped), without
 
 
-def method_curve(method: str, records: Sequence[dict[str, Any]], reps: int = 2000) -> Curve:
+def metrics_of(records: Sequence[dict[str, Any]]) -> tuple[tuple[str, str], ...]:
+    """:data:`METRICS`, and :data:`FORMATION_ERROR` when every validated round of ``records`` has it."""
+    rows = [row.get("validation") or {} for r in records for row in r.get("round_history") or []]
+    return METRICS + ((FORMATION_ERROR,) if rows and all(FORMATION_ERROR[0] in v for v in rows) else ())
+
+
+def method_curve(method: str, records: Sequence[dict[str, Any]], reps: int = 2000, metrics: Sequence[tuple[str, str]] = METRICS) -> Curve:
     """Mean and 95% stratified-bootstrap CI (seeds x layouts) per round over the runs of one method.
 
     Raises:
@@ -82,14 +93,14 @@ def method_curve(method: str, records: Sequence[dict[str, Any]], reps: int = 200
         raise ValueError(f"{method}: the runs were validated on different layouts; they cannot share a CI")
     n_rounds = min(len(r["round_history"]) for r in records)
     x = {key: np.zeros(n_rounds) for key, _ in X_AXES}
-    y = {key: np.zeros(n_rounds) for key, _ in METRICS}
-    low = {key: np.zeros(n_rounds) for key, _ in METRICS}
-    high = {key: np.zeros(n_rounds) for key, _ in METRICS}
+    y = {key: np.zeros(n_rounds) for key, _ in metrics}
+    low = {key: np.zeros(n_rounds) for key, _ in metrics}
+    high = {key: np.zeros(n_rounds) for key, _ in metrics}
     for k in range(n_rounds):
         rows = [r["round_history"][k] for r in records]
         for key, _ in X_AXES:
             x[key][k] = float(np.mean([row[key] for row in rows]))
-        for key, _ in METRICS:
+        for key, _ in metrics:
             scores = np.array([row["validation"][key] for row in rows], dtype=np.float64)  # (seeds, layouts)
             point, ci = stratified_bootstrap_ci(scores, np.mean, reps=reps, seed=k)
             y[key][k], low[key][k], high[key][k] = point[0], ci[0, 0], ci[1, 0]
@@ -97,8 +108,19 @@ def method_curve(method: str, records: Sequence[dict[str, Any]], reps: int = 200
 
 
 def expert_line(env_id: str, layouts: Sequence[int]) -> dict[str, float]:
-    """The analytic MCA's validation figures on ``layouts`` (the same episodes the curves use)."""
+    """The analytic MCA's validation figures on ``layouts`` (the same episodes the curves use).
+
+    For the formation followers it is the imitated expert (``imitation_formation.memoryless_expert``).
+    """
     import gymnasium as gym
+
+    from baselines.rl.envs import is_parallel_env
+
+    if is_parallel_env(env_id):
+        from baselines.rl.imitation_formation import expert_validation
+
+        got = expert_validation(layouts)
+        return {key: float(np.mean(got[key])) for key, _ in (*METRICS, FORMATION_ERROR)}
 
     from baselines.mca_analytic import MCAPolicy
     from baselines.rl.envs import EVAL_SEED_SET, env_kwargs_for
@@ -118,18 +140,21 @@ def _runs_by_method(names: Sequence[str]) -> str:
     return ", ".join(f"{m} ({n} run{'s' if n > 1 else ''})" for m, n in sorted(counts.items()))
 
 
-def plot(curves: Sequence[Curve], out: Path, env_id: str, expert: dict[str, float] | None, without: Sequence[str]) -> None:
-    """Draw the 2 x 3 figure (x: env steps, wall time; y: success, collisions, steering rate) to ``out``."""
+def plot(
+    curves: Sequence[Curve], out: Path, env_id: str, expert: dict[str, float] | None, without: Sequence[str],
+    metrics: Sequence[tuple[str, str]] = METRICS,
+) -> None:
+    """Draw the 2 x len(metrics) figure (x: env steps, wall time; y: success, collisions, steering rate[, formation error]) to ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter
 
-    fig, axes = plt.subplots(len(X_AXES), len(METRICS), figsize=(15, 8.5), squeeze=False)
+    fig, axes = plt.subplots(len(X_AXES), len(metrics), figsize=(5 * len(metrics), 8.5), squeeze=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for row, (xkey, xlabel) in enumerate(X_AXES):
-        for col, (ykey, ylabel) in enumerate(METRICS):
+        for col, (ykey, ylabel) in enumerate(metrics):
             ax = axes[row][col]
             for i, c in enumerate(curves):
                 color = colors[i % len(colors)]
@@ -146,7 +171,7 @@ def plot(curves: Sequence[Curve], out: Path, env_id: str, expert: dict[str, floa
             ax.set_ylabel(ylabel)
             if xkey == "cumulative_env_steps":
                 ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:.0f}k"))
-            if ykey != "episode_steering_rate_rms_rad_s":
+            if ykey in RATES:
                 ax.set_ylim(-0.03, 1.03)
             ax.grid(alpha=0.3)
     axes[0][0].legend(loc="best", fontsize=8)
@@ -177,17 +202,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     grouped, without = find_runs(args.root, args.env)
     if not grouped:
         p.error(f"no run under {args.root} for {args.env} has a per-round history")
-    curves = [method_curve(m, grouped[m]) for m in sorted(grouped)]
+    metrics = metrics_of([r for m in grouped for r in grouped[m]])
+    curves = [method_curve(m, grouped[m], metrics=metrics) for m in sorted(grouped)]
     layouts = next(iter(grouped.values()))[0]["eval_layouts"]
     expert = None if args.no_expert else expert_line(args.env, layouts)
     out = args.out or Path("leaderboards") / f"{args.env}__learning_curves.png"
-    plot(curves, out, args.env, expert, without)
+    plot(curves, out, args.env, expert, without, metrics)
     for c in curves:
         print(
             f"{c.method} (seeds {c.seeds}): last round success {c.y['episode_success'][-1]:.3f} "
             f"[{c.low['episode_success'][-1]:.3f}, {c.high['episode_success'][-1]:.3f}], "
             f"collisions {c.y['episode_collision'][-1]:.3f}, steering rate {c.y['episode_steering_rate_rms_rad_s'][-1]:.3f} rad/s, "
-            f"{c.x['cumulative_env_steps'][-1]:.0f} env steps, {c.x['wall_time_s'][-1]:.0f} s"
+            + (f"formation error {c.y[FORMATION_ERROR[0]][-1]:.3f} m, " if FORMATION_ERROR[0] in c.y else "")
+            + f"{c.x['cumulative_env_steps'][-1]:.0f} env steps, {c.x['wall_time_s'][-1]:.0f} s"
         )
     if expert is not None:
         print(f"analytic MCA on the same layouts: {expert}")
