@@ -141,6 +141,7 @@ META_KEYS = {
     "normalize": "VecNormalize: true/false or a dict of norm_obs, norm_reward, clip_obs, clip_reward, epsilon",
     "env_kwargs": "keyword arguments of the environment (e.g. reward_weights: {...})",
     "approach_shaping": "potential-based shaping of the final approach for training: {weight: W, scale: SIGMA_M} (baselines/rl/shaping.py)",
+    "residual": "residual RL: learn a correction of at most {bound: B} added to the analytic reference's action (baselines/rl/residual.py)",
 }
 """Keys of the YAML that the script uses itself (not passed to the algorithm)."""
 
@@ -285,6 +286,13 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
 
         try:
             ApproachShapingConfig.from_mapping(params["approach_shaping"])
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {exc}") from exc
+    if params.get("residual") is not None:
+        from baselines.rl.residual import ResidualConfig
+
+        try:
+            ResidualConfig.from_mapping(params["residual"])
         except ValueError as exc:
             raise ConfigError(f"{source}: {exc}") from exc
     for key in ("n_timesteps", "n_envs"):

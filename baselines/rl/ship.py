@@ -85,6 +85,17 @@ def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
     return info
 
 
+def shipped_spec(info: dict[str, Any], dest: Path) -> str:
+    """The leaderboard spec of a shipped run: ``sb3:ALGO:PATH``, or ``residual:ALGO:BOUND:PATH`` for residual RL."""
+    path = f"{dest / info['run_name']}/model.zip"
+    residual = (info.get("hyperparameters") or {}).get("residual")
+    if residual is not None:
+        from baselines.rl.residual import residual_spec
+
+        return residual_spec(info["algorithm"], residual["bound"], path)
+    return f"sb3:{info['algorithm']}:{path}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; exit 2 with one line on a bad run folder."""
     p = argparse.ArgumentParser(prog="python -m baselines.rl.ship", description=__doc__.split("\n\n")[0])
@@ -104,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     env_id, algo = methods.pop()
     info_path = args.dest / f"{env_id}__{algo}.training.json"
     info_path.write_text(json.dumps(infos, indent=2) + "\n", encoding="utf-8")
-    policies = " ".join(f"--policy sb3:{i['algorithm']}:{args.dest / i['run_name']}/model.zip" for i in infos)
+    policies = " ".join(f"--policy {shipped_spec(i, args.dest)}" for i in infos)
     print(f"wrote {info_path}\nmca-leaderboard evaluate --env {env_id} {policies} --name {algo} --training-info {info_path}")
     return 0
 

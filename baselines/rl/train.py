@@ -173,6 +173,7 @@ def train(args: TrainArgs) -> Path:
     import torch
 
     from baselines.rl import envs as envs_mod
+    from baselines.rl.imitation import hardware
     from baselines.rl.callbacks import (
         ResumableCheckpoint,
         SaveBestModel,
@@ -244,6 +245,9 @@ def train(args: TrainArgs) -> Path:
     from baselines.rl.shaping import wrap_for_training
 
     venv, eval_env = wrap_for_training(venv, eval_env, params.get("approach_shaping"), float(params.get("gamma", 0.99)))
+    from baselines.rl.residual import reference_path, residual_spec, wrap_residual
+
+    venv, eval_env = wrap_residual(venv, eval_env, params.get("residual"), args.env, env_kwargs)
     ckpt_norm = None
     if resuming and (found[0] / "vecnormalize.pkl").is_file():
         ckpt_norm = str(found[0] / "vecnormalize.pkl")
@@ -292,7 +296,9 @@ def train(args: TrainArgs) -> Path:
         "env_id": args.env,
         "seed": args.seed,
         "run_name": run_name(args),
-        "policy_spec": f"sb3:{args.algo}:{run_dir / 'model.zip'}",
+        "policy_spec": f"sb3:{args.algo}:{run_dir / 'model.zip'}"
+        if params.get("residual") is None
+        else residual_spec(args.algo, params["residual"]["bound"], str(run_dir / "model.zip")),
         "model": "model.zip",
         "vecnormalize": "vecnormalize.pkl" if norm is not None else None,
         "best_model": "best/model.zip",
@@ -310,6 +316,7 @@ def train(args: TrainArgs) -> Path:
         "torch_threads": args.torch_threads,
         "device": args.device,
         "package_versions": package_versions(),
+        "hardware": dict(hardware(), device=args.device),
         "git_commit": git_commit(),
         "pid": os.getpid(),
         "host": platform.node(),
@@ -321,6 +328,8 @@ def train(args: TrainArgs) -> Path:
         wall = time.time() - started
         this = dict(seg, end_timesteps=timesteps, wall_time_s=round(wall, 2))
         rec = dict(base_record)
+        if params.get("residual") is not None:  # the reference is queried once per training step
+            rec.update(method=f"residual-{args.algo}", expert=reference_path(args.env), expert_queries=timesteps, env_steps=timesteps)
         rec.update(
             status=status,
             timesteps=timesteps,

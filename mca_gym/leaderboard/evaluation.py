@@ -113,6 +113,8 @@ def default_name(specs: Sequence[PolicySpec]) -> str:
         base = spec.text
     elif spec.kind == "sb3":
         base = f"{spec.target.lower()}-{Path(spec.path or '').stem}"
+    elif spec.kind == "residual":
+        base = f"residual-{spec.target.lower()}-{Path(spec.path or '').stem}"
     else:
         base = spec.target.rsplit(":", 1)[-1].rsplit(".", 1)[-1]
     base = safe_name(base)
@@ -125,6 +127,10 @@ def parse_stored_spec(text: str, reference: str, root: str | os.PathLike[str]) -
         parts = text.split(":", 2)
         if len(parts) == 3:
             text = f"sb3:{parts[1]}:{resolve_portable(parts[2], root)}"
+    elif text.startswith("residual:"):
+        parts = text.split(":", 3)
+        if len(parts) == 4:
+            text = f"residual:{parts[1]}:{parts[2]}:{resolve_portable(parts[3], root)}"
     return parse_spec(text, reference, root)
 
 

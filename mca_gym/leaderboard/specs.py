@@ -1,6 +1,6 @@
 """Policy specs: the strings that name a policy on the command line and in entries.
 
-Five forms:
+Six forms:
 
 ``mca``
     The analytic reference of the env (the paper's multi-controller architecture), an alias
@@ -24,6 +24,14 @@ Five forms:
     for a CheckpointCallback file ``<prefix>_<n>_steps.zip``; ``vecnormalize.pkl``.
     The checkpoint's observation space decides the env's ``observation_format`` (a Dict
     space: ``"dict"``, a Box: ``"flat"``).
+``residual:ALGO:BOUND:PATH.zip``
+    Residual RL on top of the env's analytic reference: the action is
+    ``clip(a_mca + BOUND * a_learner, -1, 1)`` (:func:`residual_action`), ``a_mca`` the
+    reference's normalized action and ``a_learner`` the deterministic action of the SB3
+    checkpoint at PATH (loaded, normalized and stored exactly like ``sb3:``), which was trained
+    on that composition (``baselines/rl/residual.py``). BOUND in (0, 2] is the largest correction
+    per action component, as a fraction of the normalized range [-1, 1]; the spec carries it, so
+    the entry's row says how far the learner may move the reference.
 ``module:factory``
     An importable callable that takes the env and returns an object with SB3's
     ``predict(obs, state=None, episode_start=None, deterministic=False) -> (action, state)``,
@@ -66,14 +74,23 @@ class PolicySpec:
 
     text: str
     kind: str
-    """``"mca"``, ``"sb3"`` or ``"factory"``."""
+    """``"mca"``, ``"sb3"``, ``"residual"`` or ``"factory"``."""
     target: str
-    """Import path ``module:attr`` (mca, factory) or the algorithm's class name (sb3)."""
+    """Import path ``module:attr`` (mca, factory) or the algorithm's class name (sb3, residual)."""
     path: str | None = None
-    """Checkpoint path relative to the entry's root, as stored (sb3 only)."""
+    """Checkpoint path relative to the entry's root, as stored (sb3, residual)."""
     file: str | None = None
-    """Absolute checkpoint path where this process found it (sb3 only); workers on another
+    """Absolute checkpoint path where this process found it (sb3, residual); workers on another
     machine (Ray) that lack it resolve ``path`` against their own checkout instead."""
+    expert: str | None = None
+    """Import path of the reference the residual is added to (residual only)."""
+    bound: float | None = None
+    """Largest correction per normalized action component (residual only)."""
+
+    @property
+    def has_checkpoint(self) -> bool:
+        """Whether the policy loads an SB3 checkpoint (sb3 and residual specs)."""
+        return self.kind in ("sb3", "residual")
 
     @property
     def is_reference(self) -> bool:
@@ -108,19 +125,56 @@ def parse_spec(text: str, reference: str, root: str | os.PathLike[str] | None = 
         parts = text.split(":", 2)
         if len(parts) != 3 or not parts[1] or not parts[2]:
             raise LeaderboardError(f"bad policy spec {text!r}: expected sb3:ALGO:PATH.zip")
-        path = Path(parts[2]).expanduser()
-        if not path.is_file() and path.suffix != ".zip" and path.with_name(path.name + ".zip").is_file():
-            path = path.with_name(path.name + ".zip")
-        if not path.is_file():
-            raise LeaderboardError(f"checkpoint not found: {parts[2]}")
-        algo = sb3_algorithm(parts[1]).__name__
-        stored = portable_path(path, default_root() if root is None else root)
-        return PolicySpec(f"sb3:{algo}:{stored}", "sb3", algo, stored, str(path.resolve()))
+        algo, stored, path = _checkpoint(parts[1], parts[2], root)
+        return PolicySpec(f"sb3:{algo}:{stored}", "sb3", algo, stored, path)
+    if text.startswith("residual:"):
+        parts = text.split(":", 3)
+        if len(parts) != 4 or not all(parts[1:]):
+            raise LeaderboardError(f"bad policy spec {text!r}: expected residual:ALGO:BOUND:PATH.zip")
+        bound = parse_bound(parts[2])
+        algo, stored, path = _checkpoint(parts[1], parts[3], root)
+        return PolicySpec(f"residual:{algo}:{bound:g}:{stored}", "residual", algo, stored, path, reference, bound)
     if _IMPORT_RE.match(text):
         return PolicySpec(text, "factory", text)
     raise LeaderboardError(
-        f"unknown policy spec {text!r}: expected 'mca', 'mca-cognitive', 'classical:NAME', 'sb3:ALGO:PATH.zip' or 'module:factory'"
+        f"unknown policy spec {text!r}: expected 'mca', 'mca-cognitive', 'classical:NAME', 'sb3:ALGO:PATH.zip', "
+        "'residual:ALGO:BOUND:PATH.zip' or 'module:factory'"
     )
+
+
+def _checkpoint(algo_name: str, given: str, root: str | os.PathLike[str] | None) -> tuple[str, str, str]:
+    """(algorithm class name, stored path, absolute path) of a checkpoint spec's ALGO and PATH."""
+    path = Path(given).expanduser()
+    if not path.is_file() and path.suffix != ".zip" and path.with_name(path.name + ".zip").is_file():
+        path = path.with_name(path.name + ".zip")
+    if not path.is_file():
+        raise LeaderboardError(f"checkpoint not found: {given}")
+    algo = sb3_algorithm(algo_name).__name__
+    stored = portable_path(path, default_root() if root is None else root)
+    return algo, stored, str(path.resolve())
+
+
+MAX_RESIDUAL_BOUND = 2.0
+"""The largest residual bound: 2 lets the correction reach any action from any reference action."""
+
+
+def parse_bound(text: str | float) -> float:
+    """The residual bound of a spec, a number in (0, :data:`MAX_RESIDUAL_BOUND`]; LeaderboardError otherwise."""
+    try:
+        bound = float(text)
+    except (TypeError, ValueError):
+        raise LeaderboardError(f"residual bound must be a number in (0, {MAX_RESIDUAL_BOUND:g}], got {text!r}") from None
+    if not (0.0 < bound <= MAX_RESIDUAL_BOUND):  # also rejects nan
+        raise LeaderboardError(f"residual bound must be a number in (0, {MAX_RESIDUAL_BOUND:g}], got {text!r}")
+    return bound
+
+
+def residual_action(reference_action: Any, correction: Any, bound: float) -> Any:
+    """clip(a_ref + bound * clip(a_learner, -1, 1), -1, 1): the residual policy's normalized action."""
+    import numpy as np
+
+    correction = np.clip(np.asarray(correction, dtype=np.float32), -1.0, 1.0)
+    return np.clip(np.asarray(reference_action, dtype=np.float32) + np.float32(bound) * correction, -1.0, 1.0)
 
 
 def sb3_algorithm(name: str) -> type:
@@ -234,6 +288,21 @@ def _beside(stored: str, other: Path) -> str:
     return (parent / other.name).as_posix() if parent != Path(".") else other.name
 
 
+class ResidualPolicy:
+    """The reference's action plus a bounded learned correction (:func:`residual_action`)."""
+
+    def __init__(self, reference: Any, learner: SB3Policy, bound: float) -> None:
+        self.reference = reference
+        self.learner = learner
+        self.bound = float(bound)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = False):
+        """SB3's predict: the reference's action on ``observation`` plus the learner's correction."""
+        base, _ = self.reference.predict(observation, deterministic=True)
+        correction, _ = self.learner.predict(observation, deterministic=deterministic)
+        return residual_action(base, correction, self.bound), state
+
+
 class PolicySource:
     """Builds the policy of a spec for an env, once per episode (see the module docstring)."""
 
@@ -242,8 +311,11 @@ class PolicySource:
         self._factory: Any = None
         self._model: Any = None
         self._vecnormalize: Any = None
-        if spec.kind == "sb3":
+        self._expert: Any = None
+        if spec.has_checkpoint:
             self._model, self._vecnormalize = _load_sb3(spec.target, spec.path, checkpoint_file(spec))
+            if spec.kind == "residual":
+                self._expert = import_object(spec.expert or "")
         else:
             try:
                 self._factory = import_object(spec.target)
@@ -276,25 +348,33 @@ class PolicySource:
     def build(self, env: Any) -> Any:
         """A fresh policy object with ``predict`` for this env."""
         if self._model is not None:
-            return SB3Policy(self._model, self._vecnormalize)
-        factory = self._factory
+            learner = SB3Policy(self._model, self._vecnormalize)
+            if self._expert is None:
+                return learner
+            return ResidualPolicy(self._make(self._expert, env, self.spec.expert or ""), learner, self.spec.bound or 0.0)
+        return self._make(self._factory, env, self.spec.target)
+
+    def _make(self, factory: Any, env: Any, name: str) -> Any:
+        """The policy a factory (callable or class with from_env, imported as ``name``) builds for ``env``."""
         maker = factory.from_env if callable(getattr(factory, "from_env", None)) else factory
         try:
             policy = maker(env)
         except LeaderboardError:
             raise
         except Exception as exc:
-            raise PolicyError(f"policy factory {self.spec.target} failed: {type(exc).__name__}: {exc}") from None
+            raise PolicyError(f"policy factory {name} failed: {type(exc).__name__}: {exc}") from None
         if not callable(getattr(policy, "predict", None)):
-            raise PolicyError(f"policy factory {self.spec.target} returned {type(policy).__name__}, which has no predict()")
+            raise PolicyError(f"policy factory {name} returned {type(policy).__name__}, which has no predict()")
         return policy
 
     def details(self) -> dict[str, Any]:
         """What an entry stores about this run's policy: spec, checkpoint and VecNormalize hashes."""
         out: dict[str, Any] = {"policy": self.spec.text, "import_path": None, "checkpoint": None}
-        if self.spec.kind != "sb3":
+        if self.spec.kind == "residual":
+            out["import_path"] = self.spec.expert
+        elif self.spec.kind != "sb3":
             out["import_path"] = self.spec.target
-        if self.spec.kind == "sb3":
+        if self.spec.has_checkpoint:
             checkpoint = checkpoint_file(self.spec)
             vn_path = vecnormalize_path(checkpoint)
             out["checkpoint"] = {
