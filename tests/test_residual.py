@@ -171,6 +171,18 @@ def test_tiny_training_run_records_the_residual(tmp_path) -> None:
     assert record["expert_queries"] == record["timesteps"] == 256
     assert record["policy_spec"].startswith("residual:ppo:0.2:")
     assert not math.isnan(json.loads((tmp_path / "res" / "best" / "best.json").read_text())["mean_reward"])
+    # One history row per evaluation (every 128 steps), in the layout baselines.rl.plot_curves reads.
+    history = record["round_history"]
+    assert [row["cumulative_env_steps"] for row in history] == [128, 256]
+    assert all(len(row["validation"]["episode_success"]) == 1 for row in history)
+    assert history[0]["wall_time_s"] <= history[1]["wall_time_s"] <= record["wall_time_s"]
+    assert "history" not in record["eval"]
+    # A resumed segment keeps the first segment's rows.
+    rc = main(["--env", ENV, "--algo", "ppo", "--seed", "1", "--timesteps", "384", "--out", str(tmp_path), "--run-name", "res", "--resume", "--eval-freq", "128", "--n-eval-episodes", "1"])
+    assert rc == 0
+    record = json.loads((tmp_path / "res" / "training.json").read_text())
+    assert [row["cumulative_env_steps"] for row in record["round_history"]] == [128, 256, 384]
+    assert record["round_history"][:2] == history
 
 
 def test_correction_stats_of_a_zero_and_a_saturated_learner(tmp_path) -> None:

@@ -158,29 +158,78 @@ class ValidationEvalCallback(EvalCallback):
     evaluations at different times (and of different runs) are comparable.
     """
 
-    def __init__(self, eval_env, eval_seed: int = 0, **kwargs) -> None:
+    def __init__(self, eval_env, eval_seed: int = 0, clock: Callable[[], float] | None = None, **kwargs) -> None:
         super().__init__(eval_env, **kwargs)
         self.eval_seed = int(eval_seed)
         self.last_success_rate: float | None = None
+        self.clock = clock
+        """The run's cumulative wall-clock time (s), for the history's ``wall_time_s``; None: no history
+        (the history needs the MCAWaypoint infos' ``steering``, ``collision`` and ``is_success``)."""
+        self.history: list[dict[str, Any]] = []
+        """One row per evaluation, in the layout of ``baselines.rl.imitation``'s ``round_history``:
+        ``cumulative_env_steps``, ``wall_time_s`` and ``validation`` (see :meth:`_episode_outcomes`)."""
+        self._episodes: list[tuple[bool, bool, float]] = []
+        self._steering: dict[int, list[float]] = {}
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        """SB3's success bookkeeping, plus each episode's collision and RMS steering rate."""
+        super()._log_success_callback(locals_, globals_)
+        if self.clock is None:
+            return
+        info, i = locals_["info"], int(locals_["i"])
+        if "steering" in info:
+            self._steering.setdefault(i, []).append(float(info["steering"]))
+        if locals_["done"]:
+            self._episodes.append((bool(info.get("is_success")), bool(info.get("collision")), self._steering_rms(self._steering.pop(i, []))))
+
+    def _steering_rms(self, steering: list[float]) -> float:
+        """RMS steering rate (rad/s) of one episode's actual steering angles (the leaderboard's metric)."""
+        from mca_gym.evaluation.metrics import rms, steering_rate
+
+        if len(steering) < 2:
+            return 0.0
+        period = float(self.eval_env.get_attr("control_period")[0])
+        return float(rms(steering_rate(np.array(steering), period)))
 
     def _on_step(self) -> bool:
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
         if due:
             self.eval_env.seed(self.eval_seed)
+            self._episodes, self._steering = [], {}
         keep_going = super()._on_step()
         if due and self._is_success_buffer:
             self.last_success_rate = float(np.mean(self._is_success_buffer))
+        if due and self.clock is not None and self._episodes:
+            self.history.append(
+                {
+                    "cumulative_env_steps": int(self.num_timesteps),
+                    "wall_time_s": round(float(self.clock()), 2),
+                    "validation": self._episode_outcomes(),
+                }
+            )
         return keep_going
 
+    def _episode_outcomes(self) -> dict[str, Any]:
+        """Rates and per-episode outcomes of the last evaluation, in layout order (as ``imitation.validate``)."""
+        from baselines.rl.imitation import validation_summary
+
+        success, collision, rates = (list(col) for col in zip(*self._episodes))
+        return validation_summary(success, collision, rates, int(sum(self.evaluations_length[-1])) if self.evaluations_length else 0)
+
     def state(self) -> dict[str, Any]:
-        """What a resumed run needs to go on: the best mean reward so far."""
+        """What a resumed run needs to go on: the best mean reward so far and the evaluation history."""
         best = self.best_mean_reward
-        return {"best_mean_reward": None if not np.isfinite(best) else float(best), "last_mean_reward": _finite(self.last_mean_reward)}
+        return {
+            "best_mean_reward": None if not np.isfinite(best) else float(best),
+            "last_mean_reward": _finite(self.last_mean_reward),
+            "history": self.history,
+        }
 
     def restore(self, state: dict[str, Any], log_path: str | Path | None = None) -> None:
         """Restore the best mean reward and the evaluation history (evaluations.npz) of a resumed run."""
         if state.get("best_mean_reward") is not None:
             self.best_mean_reward = float(state["best_mean_reward"])
+        self.history = list(state.get("history") or [])
         if log_path is not None and Path(log_path).is_file():
             with np.load(log_path, allow_pickle=False) as data:
                 self.evaluations_timesteps = [int(t) for t in data["timesteps"]]

@@ -338,7 +338,9 @@ def train(args: TrainArgs) -> Path:
             segments=segments + [this],
         )
         if eval_cb is not None:
-            rec["eval"] = dict(eval_cb.state(), last_success_rate=eval_cb.last_success_rate)
+            state = eval_cb.state()
+            rec["round_history"] = state.pop("history")  # one row per evaluation: baselines.rl.plot_curves draws it
+            rec["eval"] = dict(state, last_success_rate=eval_cb.last_success_rate)
         return rec
 
     def state_fn() -> dict[str, Any]:
@@ -364,6 +366,7 @@ def train(args: TrainArgs) -> Path:
         eval_cb = ValidationEvalCallback(
             eval_env,
             eval_seed=0,
+            clock=(lambda: wall_before + time.time() - started) if envs_mod.is_mca_env(args.env) else None,
             n_eval_episodes=args.n_eval_episodes,
             eval_freq=max(1, args.eval_freq // venv.num_envs),
             log_path=str(run_dir),  # -> RUN/evaluations.npz
