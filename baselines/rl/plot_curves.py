@@ -151,6 +151,7 @@ def plot(
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter
 
+    mixed = len({len(c.layouts) for c in curves}) > 1  # methods validated on different numbers of layouts
     fig, axes = plt.subplots(len(X_AXES), len(metrics), figsize=(5 * len(metrics), 8.5), squeeze=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for row, (xkey, xlabel) in enumerate(X_AXES):
@@ -158,7 +159,7 @@ def plot(
             ax = axes[row][col]
             for i, c in enumerate(curves):
                 color = colors[i % len(colors)]
-                label = f"{c.method} ({len(c.seeds)} seeds)"
+                label = f"{c.method} ({len(c.seeds)} seeds" + (f", {len(c.layouts)} layouts)" if mixed else ")")
                 style = {"marker": "o", "markersize": 4} if len(c.x[xkey]) > 1 else {"marker": "s", "markersize": 7}
                 ax.plot(c.x[xkey], c.y[ykey], color=color, label=label, **style)
                 if len(c.x[xkey]) > 1:
@@ -166,7 +167,7 @@ def plot(
                 else:
                     ax.errorbar(c.x[xkey], c.y[ykey], yerr=[c.y[ykey] - c.low[ykey], c.high[ykey] - c.y[ykey]], color=color, capsize=4)
             if expert is not None:
-                ax.axhline(expert[ykey], color="black", linestyle="--", linewidth=1, label="analytic MCA (expert)")
+                ax.axhline(expert[ykey], color="black", linestyle="--", linewidth=1, label="analytic MCA (expert" + (f", {max(len(c.layouts) for c in curves)} layouts)" if mixed else ")"))
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
             if xkey == "cumulative_env_steps":
@@ -175,7 +176,7 @@ def plot(
                 ax.set_ylim(-0.03, 1.03)
             ax.grid(alpha=0.3)
     axes[0][0].legend(loc="best", fontsize=8)
-    n_layouts = len(curves[0].layouts)
+    n_layouts = "N (in the legend)" if mixed else len(curves[0].layouts)
     fig.suptitle(
         f"{env_id}: learning curves on the first {n_layouts} validation layouts, all episodes "
         "(mean over seeds; 95% stratified-bootstrap CI, seeds resampled per layout, as in the leaderboard)"
@@ -204,7 +205,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"no run under {args.root} for {args.env} has a per-round history")
     metrics = metrics_of([r for m in grouped for r in grouped[m]])
     curves = [method_curve(m, grouped[m], metrics=metrics) for m in sorted(grouped)]
-    layouts = next(iter(grouped.values()))[0]["eval_layouts"]
+    layouts = max((runs[0]["eval_layouts"] for runs in grouped.values()), key=len)  # the largest set (each is a prefix)
     expert = None if args.no_expert else expert_line(args.env, layouts)
     out = args.out or Path("leaderboards") / f"{args.env}__learning_curves.png"
     plot(curves, out, args.env, expert, without, metrics)

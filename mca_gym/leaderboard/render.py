@@ -31,7 +31,7 @@ in this folder; do not edit by hand. Add an entry with
 
     python -m mca_gym.leaderboard evaluate --env MCAWaypoint-v0 --policy SPEC --suite test --out leaderboards
 
-(`SPEC` is `mca`, `sb3:ALGO:PATH.zip` or `module:factory`), check that one reproduces with
+(`SPEC` is `mca`, `sb3:ALGO:PATH.zip`, `residual:ALGO:BOUND:PATH.zip` or `module:factory`), check that one reproduces with
 `python -m mca_gym.leaderboard verify leaderboards/<env id>/<entry>.json`, and re-run `render`.
 Every episode is determined by its layout seed (`reset(seed=s, options={{"layout_seed": s}})`)
 and played with deterministic policy actions.
