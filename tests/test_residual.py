@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -66,8 +67,8 @@ def test_config_default_and_spec_text() -> None:
     assert ResidualConfig().bound == 0.25
     assert residual_spec("ppo", 0.25, "a/model.zip") == "residual:ppo:0.25:a/model.zip"
     info = {"algorithm": "ppo", "run_name": "r", "hyperparameters": {"residual": {"bound": 0.5}}}
-    assert shipped_spec(info, __import__("pathlib").Path("ck")) == "residual:ppo:0.5:ck/r/model.zip"
-    assert shipped_spec(dict(info, hyperparameters={}), __import__("pathlib").Path("ck")) == "sb3:ppo:ck/r/model.zip"
+    assert shipped_spec(info, Path("ck")) == "residual:ppo:0.5:ck/r/model.zip"
+    assert shipped_spec(dict(info, hyperparameters={}), Path("ck")) == "sb3:ppo:ck/r/model.zip"
     assert reference_path(ENV) == REF
 
 

@@ -21,6 +21,7 @@ the leaderboard loads the composition with the spec ``residual:ALGO:B:PATH.zip``
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -143,8 +144,9 @@ def correction_stats(policy: Any, env_id: str, layouts: list[int], threshold: fl
             done, info = False, {}
             while not done:
                 base, _ = policy.reference.predict(obs, deterministic=True)
-                action, _ = policy.predict(obs, deterministic=True)
-                changes.append(np.abs(np.asarray(action) - np.asarray(base)))
+                correction, _ = policy.learner.predict(obs, deterministic=True)
+                action = residual_action(base, correction, policy.bound)  # what policy.predict returns, the reference run once
+                changes.append(np.abs(action - base))
                 obs, _, term, trunc, info = env.step(action)
                 done = term or trunc
             successes += bool(info.get("is_success", False))
@@ -185,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         policy = policy_source(spec).build(env)
         env.close()
     except LeaderboardError as exc:
-        print(f"error: {exc}", file=__import__("sys").stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(correction_stats(policy, args.env, validation_layouts(args.episodes)), indent=2))
     return 0

@@ -121,16 +121,17 @@ def default_name(specs: Sequence[PolicySpec]) -> str:
     return base if len(specs) == 1 else f"{base}-{len(specs)}runs"
 
 
+_FIELDS_BEFORE_PATH = {"sb3": 2, "residual": 3}
+"""Checkpoint specs: the ``:``-separated fields before PATH (``sb3:ALGO:``, ``residual:ALGO:BOUND:``)."""
+
+
 def parse_stored_spec(text: str, reference: str, root: str | os.PathLike[str]) -> PolicySpec:
     """Parse a spec as stored in an entry whose root is ``root`` (checkpoint paths relative to it)."""
-    if text.startswith("sb3:"):
-        parts = text.split(":", 2)
-        if len(parts) == 3:
-            text = f"sb3:{parts[1]}:{resolve_portable(parts[2], root)}"
-    elif text.startswith("residual:"):
-        parts = text.split(":", 3)
-        if len(parts) == 4:
-            text = f"residual:{parts[1]}:{parts[2]}:{resolve_portable(parts[3], root)}"
+    fields = _FIELDS_BEFORE_PATH.get(text.partition(":")[0])
+    if fields is not None:
+        parts = text.split(":", fields)
+        if len(parts) == fields + 1:
+            text = ":".join([*parts[:-1], str(resolve_portable(parts[-1], root))])
     return parse_spec(text, reference, root)
 
 
