@@ -13,7 +13,15 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 import mca_gym  # noqa: F401
 from baselines.mca_analytic.policy import MCAPolicy
 from baselines.rl import config as cfg
-from baselines.rl.shaping import IS_FINAL, WAYPOINT_XY, ApproachShaping, ApproachShapingConfig, approach_potential
+from baselines.rl.shaping import (
+    IS_FINAL,
+    WAYPOINT_XY,
+    ApproachShaping,
+    ApproachShapingConfig,
+    BestProgressOnFinalLeg,
+    approach_potential,
+    check_final_leg_progress,
+)
 
 SIZE = 16
 
@@ -43,6 +51,13 @@ def test_potential_hand_values() -> None:
     np.testing.assert_allclose(
         approach_potential(np.stack([obs[1], behind, beside]), heading), [-3.0 * 0.927295218, -3.0 * math.pi, -1.5 * math.pi], rtol=1e-6
     )
+
+
+def test_final_heading_potential_hand_values() -> None:
+    config = ApproachShapingConfig(weight=0.0, final_heading_weight=2.0, turn_radius=1.5)
+    obs = np.stack([_obs(1.0, 1.0, True), _obs(-2.0, 0.0, True), _obs(1.0, 1.0, False)])
+    # w_fh R (pi - |alpha|) on the final leg only: alpha = pi / 4, then pi (behind: 0)
+    np.testing.assert_allclose(approach_potential(obs, config), [2.0 * 1.5 * 0.75 * math.pi, 0.0, 0.0], atol=1e-6)
 
 
 def test_nominal_turn_radius() -> None:
@@ -111,7 +126,7 @@ def test_shaping_hand_computed_on_termination_truncation_and_reset() -> None:
 
 def test_discounted_shaping_telescopes_over_an_mca_episode() -> None:
     """Sum_t gamma^t F_t = gamma^T Phi(s_T) - Phi(s_0) = -Phi(s_0) for an episode that succeeds."""
-    config, gamma = ApproachShapingConfig(weight=3.0, scale=1.0, heading_weight=1.0), 0.95
+    config, gamma = ApproachShapingConfig(weight=3.0, scale=1.0, heading_weight=1.0, final_heading_weight=0.5), 0.95
     raw = DummyVecEnv([lambda: gym.make("MCAWaypoint-v0", observation_format="flat", seed_set="validation")])
     raw.seed(7)
     shaped = DummyVecEnv([lambda: gym.make("MCAWaypoint-v0", observation_format="flat", seed_set="validation")])
@@ -142,6 +157,7 @@ def test_discounted_shaping_telescopes_over_an_mca_episode() -> None:
     [
         ({"weight": -1.0}, "approach_shaping.weight"), ({"scale": 0.0}, "approach_shaping.scale"),
         ({"heading_weight": "x"}, "approach_shaping.heading_weight"), ({"turn_radius": -2.0}, "approach_shaping.turn_radius"),
+        ({"final_heading_weight": -1.0}, "approach_shaping.final_heading_weight"),
         ({"sigma": 1.0}, "sigma"), (3.0, "approach_shaping"),
     ],  # fmt: skip
 )
@@ -188,3 +204,89 @@ def test_shipped_tuned_yaml_files_load_as_complete_blocks() -> None:
         params = cfg.load_hyperparams(algo, env_id, path)
         assert {"policy", "n_timesteps", "normalize", "learning_rate"} <= set(params)
         ApproachShapingConfig.from_mapping(params.get("approach_shaping", {}))
+
+
+# ------------------------------------------------------------ best-distance progress, final leg
+def test_best_progress_hand_computed_over_a_leg_a_success_and_a_reset() -> None:
+    w = 2.0  # the env's progress weight: its reward pays w (d - d') per step
+    steps = [
+        (_obs(5.0, 0.0, True), 1.0, False, {}),  # the switch to the final leg: the env's term is kept
+        (_obs(4.0, 0.0, True), w * 1.0, False, {}),  # closer than ever: b 5 -> 4, the same pay
+        (_obs(0.0, 4.5, True), w * -0.5, False, {}),  # a detour: costs nothing (b stays 4)
+        (_obs(3.8, 0.0, True), w * 0.7, False, {}),  # back, and 0.2 m closer than b: pays 0.2 only
+        (_obs(9.0, 0.0, False), w * 3.5 + 10.0, True, {"terminal_observation": _obs(0.3, 0.0, True)}),  # success
+        (_obs(8.5, 0.0, False), w * 0.5, False, {}),  # the next episode's first leg: unchanged
+    ]
+    venv = BestProgressOnFinalLeg(ScriptedVecEnv(_obs(6.0, 0.0, False), steps), progress_weight=w)
+    venv.reset()
+    got = [float(venv.step(np.zeros((1, 2)))[1][0]) for _ in steps]
+    np.testing.assert_allclose(got, [1.0, w * 1.0, 0.0, w * 0.2, w * 3.5 + 10.0, w * 0.5], rtol=1e-6)
+
+
+def test_best_progress_matches_the_envs_own_distances_on_a_detouring_episode() -> None:
+    """The correction, from observations, against the best distance tracked from the env's pose and target."""
+    make = lambda: gym.make("MCAWaypoint-v0", observation_format="flat", seed_set="validation")  # noqa: E731
+    raw, wrapped = DummyVecEnv([make]), DummyVecEnv([make])
+    raw.seed(5)
+    wrapped.seed(5)
+    wrapped = BestProgressOnFinalLeg(wrapped, progress_weight=1.0)
+    policy = MCAPolicy.from_env(raw.envs[0])
+    obs, _ = raw.reset(), wrapped.reset()
+    best, final_before, t, on_final, corrections = None, bool(obs[0, IS_FINAL]), 0, 0, []
+    while True:
+        action, _ = policy.predict(obs[0], deterministic=True)
+        if final_before and on_final < 40:  # a detour: 4 s at full left lock as the final leg begins
+            action = np.array([0.0, 1.0])
+        on_final += final_before
+        obs, r, done, info = raw.step(action[None])
+        _, r_w, _, _ = wrapped.step(action[None])
+        last = info[0]["terminal_observation"] if done[0] else obs[0]
+        pose, target = info[0]["pose"], info[0]["target"]
+        d = math.hypot(target[0] - pose[0], target[1] - pose[1])
+        want = 0.0
+        if final_before and bool(last[IS_FINAL]):
+            best_after = min(best, d)
+            want = (best - best_after) - info[0]["reward_terms"]["progress"]
+            best = best_after
+        elif bool(last[IS_FINAL]):
+            best = d
+        corrections.append((float(r_w[0]) - float(r[0]), want))
+        final_before = bool(obs[0, IS_FINAL])
+        t += 1
+        if done[0] or t > 3000:
+            break
+    got, want = np.array(corrections).T
+    assert info[0]["is_success"]
+    assert want.max() > 0.02  # the detour made the distance to the final waypoint rise: refunded
+    assert abs(want.sum()) < 1e-6  # over a leg that reaches its waypoint both terms sum to d_0 - d_end
+    np.testing.assert_allclose(got, want, atol=1e-4)
+
+
+@pytest.mark.parametrize("value", ["max", 1, None, True])
+def test_bad_final_leg_progress_names_the_field(value) -> None:
+    with pytest.raises(ValueError, match="final_leg_progress"):
+        check_final_leg_progress(value)
+    with pytest.raises(cfg.ConfigError, match="final_leg_progress"):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "final_leg_progress": value}, "test")
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_training_with_best_progress_wraps_the_train_env_with_the_envs_weight(tmp_path, monkeypatch) -> None:
+    from baselines.rl import train as rl_train
+
+    seen: list[float] = []
+    original = BestProgressOnFinalLeg.__init__
+
+    def spy(self, venv, progress_weight):
+        seen.append(progress_weight)
+        original(self, venv, progress_weight)
+
+    monkeypatch.setattr(BestProgressOnFinalLeg, "__init__", spy)
+    argv = [
+        "--env", "MCAWaypoint-v0", "--algo", "ppo", "--seed", "3", "--timesteps", "128", "--n-envs", "2",
+        "--vec", "native", "--out", str(tmp_path), "--eval-freq", "128", "--n-eval-episodes", "1", "--verbose", "0",
+        "--no-progress-bar", "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]",
+        "final_leg_progress=best", "env_kwargs={reward_weights: {progress: 1.5}}",
+    ]  # fmt: skip
+    assert rl_train.main(argv) == 0
+    assert seen == [1.5, 0.0]  # the training env at the env's weight; the evaluation env a no-op

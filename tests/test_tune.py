@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 
+import numpy as np
+
 import pytest
 import yaml
 
@@ -29,7 +31,9 @@ def test_one_tiny_trial_writes_the_study_the_table_and_a_loadable_yaml(tmp_path)
     assert 0.0 <= float(rows[0]["value"]) <= 1.0
     assert (tmp_path / "best.trials.csv").read_text(encoding="utf-8") == (tmp_path / "study" / "trials.csv").read_text(encoding="utf-8")
     block = yaml.safe_load(best.read_text(encoding="utf-8"))["MCAWaypoint-v0"]
-    assert set(block) >= {"learning_rate", "gamma", "approach_shaping"}
+    assert set(block) >= {"learning_rate", "gamma", "approach_shaping", "final_leg_progress"}
+    assert block["env_kwargs"]["reward_weights"]["success"] in (10.0, 50.0)  # sampled, merged into the YAML's weights
+    assert block["env_kwargs"]["reward_weights"]["steering_rate"] == -0.02
     params = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", best)  # usable by train --hyperparams-file
     assert params["learning_rate"] == block["learning_rate"] and params["n_steps"] == 64  # sampled, then the fixed override
     assert params["normalize"] == cfg.load_hyperparams("ppo", "MCAWaypoint-v0")["normalize"]  # untouched keys kept
@@ -53,3 +57,32 @@ def test_waypoint_counts_are_those_the_env_plays() -> None:
         env.reset(options={"layout_seed": seed})
         played.append(len(env.unwrapped.task.targets))
     assert tune.waypoint_counts("MCAWaypointCorridor-v0", layouts) == played
+
+
+class _StopOnFinalLeg:
+    """The MCA until the final waypoint is current, then a stop (speed command -1): a timeout after all but one waypoint."""
+
+    def __init__(self, env) -> None:
+        from baselines.mca_analytic.policy import MCAPolicy
+        from baselines.rl.shaping import IS_FINAL
+
+        self.mca, self.is_final = MCAPolicy.from_env(env), IS_FINAL
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        actions = []
+        for o in obs:
+            action = self.mca.predict(o, deterministic=True)[0] if o[self.is_final] < 0.5 else np.array([-1.0, 0.0])
+            actions.append(action)
+        return np.array(actions, dtype=np.float32), state
+
+
+def test_validation_score_credits_a_failure_a_tenth_of_its_passed_fraction() -> None:
+    from baselines.rl import envs as rl_envs
+
+    layouts = rl_envs.validation_layouts(2)
+    env = rl_envs.make_vec_env("MCAWaypoint-v0", 1, 0, rl_envs.EVAL_SEED_SET, {}, "dummy", layout_seeds=layouts)
+    counts = tune.waypoint_counts("MCAWaypoint-v0", layouts)
+    policy = _StopOnFinalLeg(env.envs[0])
+    want = np.mean([tune.FAILURE_CREDIT * (n - 1) / n for n in counts])  # every waypoint but the last, then a timeout
+    assert tune.validation_score(policy, env, counts) == pytest.approx(want)
+    assert tune.FAILURE_CREDIT == 0.1

@@ -98,3 +98,21 @@ def test_ppo_run_from_a_dagger_learner_records_the_warm_start(dagger_run, tmp_pa
     record = json.loads((tmp_path / f"{ENV}__ppo__s3" / "training.json").read_text())
     assert record["status"] == "finished" and record["warm_start"]["init_from"] == str(dagger_run)
     assert record["warm_start"]["init_log_std"] == -3.0 and record["args"]["init_from"] == str(dagger_run)
+    source = json.loads((dagger_run / "training.json").read_text())
+    assert source["method"] == "dagger" and source["expert_queries"] > 0
+    # the fine-tuned learner reports its whole cost: the source's expert queries, the env steps of both
+    assert record["method"] == "dagger-ppo" and record["expert"] == source["expert"]
+    assert record["expert_queries"] == source["expert_queries"]
+    assert record["env_steps"] == source["env_steps"] + record["timesteps"]
+    from baselines.rl.ship import ship_run
+
+    shipped = ship_run(tmp_path / f"{ENV}__ppo__s3", tmp_path / "shipped", which="final")
+    assert shipped["method"] == "dagger-ppo" and shipped["expert_queries"] == source["expert_queries"]
+    assert shipped["warm_start"]["init_from"] == str(dagger_run)
+    assert shipped["warm_start"]["source_wall_time_s"] == source["wall_time_s"]
+
+
+def test_source_cost_is_empty_for_a_plain_rl_run(tmp_path):
+    assert ws.source_cost(tmp_path) == {}  # no training.json
+    (tmp_path / "training.json").write_text(json.dumps({"algorithm": "ppo", "timesteps": 10}))
+    assert ws.source_cost(tmp_path) == {}

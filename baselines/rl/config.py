@@ -141,6 +141,7 @@ META_KEYS = {
     "normalize": "VecNormalize: true/false or a dict of norm_obs, norm_reward, clip_obs, clip_reward, epsilon",
     "env_kwargs": "keyword arguments of the environment (e.g. reward_weights: {...})",
     "approach_shaping": "potential-based shaping of the final approach for training: {weight: W, scale: SIGMA_M} (baselines/rl/shaping.py)",
+    "final_leg_progress": "training reward's progress on the last leg: distance (the env's) or best (decrease of the best distance so far; baselines/rl/shaping.py)",
     "residual": "residual RL: learn a correction of at most {bound: B} added to the analytic reference's action (baselines/rl/residual.py)",
 }
 """Keys of the YAML that the script uses itself (not passed to the algorithm)."""
@@ -288,6 +289,13 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
             ApproachShapingConfig.from_mapping(params["approach_shaping"])
         except ValueError as exc:
             raise ConfigError(f"{source}: {exc}") from exc
+    if "final_leg_progress" in params:
+        from baselines.rl.shaping import check_final_leg_progress
+
+        try:
+            check_final_leg_progress(params["final_leg_progress"])
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {exc}") from exc
     if params.get("residual") is not None:
         from baselines.rl.residual import ResidualConfig
 
@@ -298,6 +306,14 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
     for key in ("n_timesteps", "n_envs"):
         if key in params and (isinstance(params[key], bool) or not isinstance(params[key], (int, float)) or params[key] < 1):
             raise ConfigError(f"{source}: {key} must be a positive integer, got {params[key]!r}")
+
+
+def progress_weight(params: dict[str, Any]) -> float:
+    """w_p, the progress weight of the training env's reward (``env_kwargs.reward_weights.progress``, else the env's default)."""
+    from mca_gym.config import RewardWeights
+
+    weights = (params.get("env_kwargs") or {}).get("reward_weights") or {}
+    return float(weights.get("progress", RewardWeights().progress))
 
 
 def normalize_settings(params: Mapping[str, Any]) -> dict[str, Any] | None:

@@ -10,14 +10,18 @@ L / tan(gamma_max) = 2.34 m), during which the distance first grows, so the prog
 
 The shaping adds, on top of the env's reward, F(s, s') = gamma * Phi(s') - Phi(s) with
 
-    Phi(s) = -w_h * R * |alpha(s)| + w_f * is_final(s) * exp(-d(s) / sigma),
+    Phi(s) = -w_h * R * |alpha(s)| + is_final(s) * (w_f * exp(-d(s) / sigma) + w_fh * R * (pi - |alpha(s)|)),
 
 where d and alpha are the distance and bearing (atan2(y, x) in the vehicle frame) of the current
 waypoint, read from the flat observation, R the turning radius and ``is_final`` the last-waypoint
 flag. R |alpha| is the arc the vehicle must drive to face the waypoint: with the progress term,
 which rewards the decrease of d, the return then tracks the decrease of an estimate of the path
 length still to go (d + R |alpha|), the potential Ng et al. recommend (an estimate of the value).
-The exp term adds a slope inside the last metres, where the progress term's is small. gamma is the
+The exp term adds a slope inside the last metres, where the progress term's is small. The w_fh term
+is the same arc on the final leg only, shifted to be non-negative: traced on validation, PPO's
+learners hardly steer toward the final waypoint in the last 3 m (it drifts from 40 to 90 degrees
+off while the steering stays within 0.1 rad), and with Phi >= 0 standing still costs
+(1 - gamma) Phi per step instead of earning it. gamma is the
 algorithm's discount and Phi is 0 after a terminal step (success or collision; a truncation keeps
 Phi of its last observation, where SB3 bootstraps). Over an episode the discounted shaping sums
 to gamma^T Phi(s_T) - Phi(s_0), so it moves reward in time without changing which policy is
@@ -65,19 +69,23 @@ class ApproachShapingConfig:
     """w_h, reward per metre of the turning arc R |alpha| (1 matches the progress term's 1 per m)."""
     turn_radius: float = NOMINAL_TURN_RADIUS
     """R, in m."""
+    final_heading_weight: float = 0.0
+    """w_fh, reward per metre of arc on the final leg only, in the non-negative form R (pi - |alpha|)."""
 
     def __post_init__(self) -> None:
         check_number(self.weight, "approach_shaping.weight", 0.0, 1e3)
         check_number(self.scale, "approach_shaping.scale", 0.0, 100.0, low_open=True)
         check_number(self.heading_weight, "approach_shaping.heading_weight", 0.0, 1e3)
         check_number(self.turn_radius, "approach_shaping.turn_radius", 0.0, 100.0, low_open=True)
+        check_number(self.final_heading_weight, "approach_shaping.final_heading_weight", 0.0, 1e3)
 
     @classmethod
     def from_mapping(cls, value: Mapping[str, Any]) -> "ApproachShapingConfig":
-        """From the YAML's ``approach_shaping: {weight: W, scale: S, heading_weight: H}``; unknown keys raise ValueError."""
+        """From the YAML's ``approach_shaping: {weight: W, scale: S, heading_weight: H, ...}``; unknown keys raise ValueError."""
+        keys = ("weight", "scale", "heading_weight", "turn_radius", "final_heading_weight")
         if not isinstance(value, Mapping):
-            raise ValueError(f"approach_shaping must be a mapping of weight, scale, heading_weight, turn_radius; got {value!r}")
-        check_keys(value, "approach_shaping", ("weight", "scale", "heading_weight", "turn_radius"))
+            raise ValueError(f"approach_shaping must be a mapping of {', '.join(keys)}; got {value!r}")
+        check_keys(value, "approach_shaping", keys)
         return cls(**dict(value))
 
 
@@ -85,8 +93,10 @@ def approach_potential(obs: np.ndarray, config: ApproachShapingConfig) -> np.nda
     """Phi of a batch of flat observations (n, size), see the module docstring."""
     obs = np.asarray(obs, dtype=np.float64)
     x, y = obs[:, WAYPOINT_XY.start], obs[:, WAYPOINT_XY.start + 1]
-    final = config.weight * (obs[:, IS_FINAL] > 0.5) * np.exp(-np.hypot(x, y) / config.scale)
-    return final - config.heading_weight * config.turn_radius * np.abs(np.arctan2(y, x))
+    is_final = obs[:, IS_FINAL] > 0.5
+    alpha = np.abs(np.arctan2(y, x))
+    final = is_final * (config.weight * np.exp(-np.hypot(x, y) / config.scale) + config.final_heading_weight * config.turn_radius * (math.pi - alpha))
+    return final - config.heading_weight * config.turn_radius * alpha
 
 
 class ApproachShaping(VecEnvWrapper):
@@ -124,12 +134,93 @@ NO_SHAPING = ApproachShapingConfig(weight=0.0, heading_weight=0.0)
 """Phi = 0: the evaluation env's wrapper (SB3 syncs VecNormalize only through identical stacks)."""
 
 
-def wrap_for_training(venv: VecEnv, eval_env: VecEnv | None, spec: Mapping[str, Any] | None, gamma: float):
-    """(venv, eval_env) with the shaping of the YAML's ``approach_shaping`` (None: both unchanged).
+# ------------------------------------------------------------ best-distance progress, final leg
+FINAL_LEG_PROGRESS = ("distance", "best")
+"""Values of the YAML's ``final_leg_progress``: the env's own progress term, or the best-distance one."""
 
-    The training env gets the shaping; the evaluation env the same wrapper at :data:`NO_SHAPING`,
-    so its rewards stay the env's own.
+
+def check_final_leg_progress(value: Any) -> str:
+    """The YAML's ``final_leg_progress`` (``distance`` or ``best``); anything else raises ValueError naming it."""
+    if value not in FINAL_LEG_PROGRESS:
+        raise ValueError(f"final_leg_progress must be one of {list(FINAL_LEG_PROGRESS)}, got {value!r}")
+    return str(value)
+
+
+def waypoint_distance(obs: np.ndarray) -> np.ndarray:
+    """d, the distance from O_m to the current waypoint, of a batch of flat observations (n, size)."""
+    obs = np.asarray(obs, dtype=np.float64)
+    return np.hypot(obs[:, WAYPOINT_XY.start], obs[:, WAYPOINT_XY.start + 1])
+
+
+class BestProgressOnFinalLeg(VecEnvWrapper):
+    """On the final leg, pays the decrease of the best distance so far instead of the decrease of d.
+
+    The env's progress term is w_p (d_t - d_t+1): after a miss of the final waypoint, the forward
+    loop back to it (the vehicle cannot reverse) first costs reward, and stopping beside the
+    waypoint is the trap PPO falls into (module docstring). This wrapper replaces it, on every
+    step that starts and ends on the final leg, by
+
+        w_p (b_t - b_t+1),   b_t+1 = min(b_t, d_t+1),   b = d at the first observation of the leg,
+
+    so moving away costs nothing but time and coming back pays only where it gets closer than
+    ever before. Over a leg that ends at the waypoint both sum to d_0 - d_end (undiscounted), and
+    since b never rises, no loop can farm it. Unlike :class:`ApproachShaping` it is not a
+    potential-based term, so it may change which policy is optimal: it drops the penalty of a
+    detour on the last leg. Intermediate legs (and the step that switches to the final one) keep
+    the env's term. ``progress_weight`` is w_p of the env's reward weights; 0 makes the wrapper a
+    no-op (the evaluation env's copy).
     """
+
+    def __init__(self, venv: VecEnv, progress_weight: float) -> None:
+        super().__init__(venv)
+        self.progress_weight = check_number(progress_weight, "progress_weight", -1e3, 1e3)
+        self._d = np.zeros(self.num_envs)
+        self._best = np.zeros(self.num_envs)
+        self._final = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self):
+        obs = self.venv.reset()
+        self._d = waypoint_distance(obs)
+        self._best = self._d.copy()
+        self._final = np.asarray(obs)[:, IS_FINAL] > 0.5
+        return obs
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        d_next = waypoint_distance(obs)
+        final_next = np.asarray(obs)[:, IS_FINAL] > 0.5
+        d_end, final_end = d_next.copy(), final_next.copy()  # the step's own last observation
+        for i in np.flatnonzero(dones):
+            last = np.asarray(infos[i]["terminal_observation"])[None]
+            d_end[i], final_end[i] = waypoint_distance(last)[0], last[0, IS_FINAL] > 0.5
+        on_leg = self._final & final_end
+        best_end = np.minimum(self._best, d_end)
+        correction = np.where(on_leg, self.progress_weight * ((self._best - best_end) - (self._d - d_end)), 0.0)
+        keep = on_leg & ~np.asarray(dones, dtype=bool)
+        self._best = np.where(keep, best_end, d_next)
+        self._d, self._final = d_next, final_next
+        return obs, (np.asarray(rewards, dtype=np.float64) + correction).astype(np.float32), dones, infos
+
+
+def wrap_for_training(
+    venv: VecEnv,
+    eval_env: VecEnv | None,
+    spec: Mapping[str, Any] | None,
+    gamma: float,
+    final_leg_progress: str = "distance",
+    progress_weight: float = 1.0,
+):
+    """(venv, eval_env) with the YAML's training-reward devices (defaults: both unchanged).
+
+    ``spec`` is ``approach_shaping`` (None: no shaping); ``final_leg_progress`` ``"best"`` adds
+    :class:`BestProgressOnFinalLeg` with the env's progress weight. The training env gets them; the
+    evaluation env the same wrappers as no-ops (:data:`NO_SHAPING`, weight 0), so its rewards stay
+    the env's own.
+    """
+    if check_final_leg_progress(final_leg_progress) == "best":
+        venv = BestProgressOnFinalLeg(venv, progress_weight)
+        if eval_env is not None:
+            eval_env = BestProgressOnFinalLeg(eval_env, 0.0)
     if spec is None:
         return venv, eval_env
     config = ApproachShapingConfig.from_mapping(spec)

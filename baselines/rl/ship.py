@@ -28,10 +28,11 @@ KEEP_FIELDS = (
     "eval_layouts", "total_timesteps", "n_envs", "normalize", "hyperparameters", "torch_threads", "device",
     "package_versions", "git_commit", "status", "timesteps", "wall_time_s", "steps_per_second", "eval",
     "method", "expert", "loss", "expert_queries", "env_steps", "eval_env_steps", "rounds", "dataset_size",
-    "best_round", "round_history", "resumed_from_round", "hardware",
+    "best_round", "round_history", "resumed_from_round", "hardware", "warm_start",
 )
 """The fields of a run's training.json that are shipped (machine paths and pids are dropped); the
-second line holds those of the imitation runs (``baselines.rl.imitation``)."""
+second line holds those of the imitation runs (``baselines.rl.imitation``) and of a fine-tuning's
+source (``warm_start``)."""
 CURVES = "curves.csv"
 """Learning curves written beside a run's model (imitation runs); copied when present."""
 
@@ -82,6 +83,8 @@ def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
     }
     if "method" in record:  # imitation: what it imitated, at what cost, where
         info.update({k: record.get(k) for k in ("method", "expert", "expert_queries", "env_steps", "rounds", "hardware")})
+    if record.get("warm_start"):  # a fine-tuning: where it started and what that cost
+        info["warm_start"] = record["warm_start"]
     return info
 
 

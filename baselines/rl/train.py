@@ -244,7 +244,10 @@ def train(args: TrainArgs) -> Path:
         eval_env = envs_mod.make_vec_env(args.env, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)
     from baselines.rl.shaping import wrap_for_training
 
-    venv, eval_env = wrap_for_training(venv, eval_env, params.get("approach_shaping"), float(params.get("gamma", 0.99)))
+    venv, eval_env = wrap_for_training(
+        venv, eval_env, params.get("approach_shaping"), float(params.get("gamma", 0.99)),
+        params.get("final_leg_progress", "distance"), cfg.progress_weight(params),
+    )
     from baselines.rl.residual import reference_path, residual_spec, wrap_residual
 
     venv, eval_env = wrap_residual(venv, eval_env, params.get("residual"), args.env, env_kwargs)
@@ -330,6 +333,11 @@ def train(args: TrainArgs) -> Path:
         rec = dict(base_record)
         if params.get("residual") is not None:  # the reference is queried once per training step
             rec.update(method=f"residual-{args.algo}", expert=reference_path(args.env), expert_queries=timesteps, env_steps=timesteps)
+        elif warm_started and warm_started.get("source_method"):  # fine-tuning an imitation learner: dagger-ppo
+            rec.update(
+                method=f"{warm_started['source_method']}-{args.algo}", expert=warm_started["expert"],
+                expert_queries=warm_started["expert_queries"], env_steps=warm_started["source_env_steps"] + timesteps,
+            )
         rec.update(
             status=status,
             timesteps=timesteps,

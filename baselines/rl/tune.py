@@ -3,7 +3,8 @@
 Each trial trains from the YAML's hyperparameters (``baselines/rl/hyperparams/<algo>.yml``)
 with a sampled subset replaced, for a fixed budget of env steps, and is scored every
 ``--eval-every`` steps on the first ``--n-eval-episodes`` validation layouts (the test suite is
-never used) by :func:`validation_score`: 1 per success, else the fraction of waypoints passed.
+never used) by :func:`validation_score`: 1 per success, else a tenth of the fraction of waypoints
+passed.
 The TPE sampler is seeded; the median pruner stops a trial whose intermediate score is below the
 median of earlier trials at the same step. The study lives in an SQLite file, so a rerun with
 the same ``--study-dir`` continues it (``load_if_exists``) until ``--trials`` trials are complete.
@@ -35,14 +36,16 @@ from baselines.rl import envs as envs_mod
 from baselines.rl.shaping import wrap_for_training
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+FAILURE_CREDIT = 0.1
+"""Score of a failed validation episode per unit fraction of waypoints passed (a success scores 1)."""
 ALGOS = ("ppo", "sac")
 
 
 # ------------------------------------------------------------------ search spaces
 def sample_ppo(trial: Any) -> dict[str, Any]:
-    """PPO's search space (rl-zoo's, narrowed to what a 2-core budget can explore)."""
+    """PPO's search space (rl-zoo's, narrowed to what a 2-core budget can explore), with the final-leg devices."""
     n_steps = trial.suggest_categorical("n_steps", [256, 512, 1024])
-    return {
+    params = {
         "learning_rate": trial.suggest_float("learning_rate", 1e-5, 1e-3, log=True),
         "n_steps": n_steps,
         "batch_size": trial.suggest_categorical("batch_size", [64, 128, 256]),
@@ -59,6 +62,10 @@ def sample_ppo(trial: Any) -> dict[str, Any]:
         },
         "approach_shaping": _sample_shaping(trial),
     }
+    params["approach_shaping"]["final_heading_weight"] = trial.suggest_categorical("approach_shaping_final_heading_weight", [0.0, 1.0])
+    params["final_leg_progress"] = trial.suggest_categorical("final_leg_progress", ["distance", "best"])
+    params["env_kwargs"] = {"reward_weights": {"success": trial.suggest_categorical("success_weight", [10.0, 50.0])}}
+    return params
 
 
 def _sample_shaping(trial: Any) -> dict[str, float]:
@@ -100,10 +107,13 @@ def waypoint_counts(env_id: str, layouts: Sequence[int]) -> list[int]:
 
 
 def validation_score(model: Any, eval_env: Any, counts: Sequence[int]) -> float:
-    """Mean over the validation layouts of 1 for a success, else the fraction of waypoints passed.
+    """Mean over the validation layouts of 1 for a success, else FAILURE_CREDIT times the fraction of waypoints passed.
 
     Success alone is 0 for every trial early in training, which leaves the sampler and the pruner
-    blind; the passed fraction ranks such trials and equals the success rate once they succeed.
+    blind; the passed fraction ranks such trials. It is scaled down because PPO's usual failure
+    passes every intermediate waypoint and misses the final one: at full weight such a trial
+    scored 0.78 (study of 2026-12-16, trial 4) while 1M steps of it reached 3-30% validation
+    success. With a tenth, success dominates and the fraction only breaks ties between failures.
     """
     from stable_baselines3.common.evaluation import evaluate_policy
 
@@ -114,7 +124,7 @@ def validation_score(model: Any, eval_env: Any, counts: Sequence[int]) -> float:
         if locals_["done"]:
             info = locals_["info"]
             n = counts[len(scores) % len(counts)]
-            scores.append(1.0 if info.get("is_success", False) else float(info.get("waypoint_index", 0)) / n)
+            scores.append(1.0 if info.get("is_success", False) else FAILURE_CREDIT * float(info.get("waypoint_index", 0)) / n)
 
     evaluate_policy(model, eval_env, n_eval_episodes=len(counts), deterministic=True, callback=on_step, warn=False)
     return float(np.mean(scores)) if scores else 0.0
@@ -132,7 +142,9 @@ def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eva
     venv = envs_mod.make_vec_env(env_id, n_envs, seed, envs_mod.TRAIN_SEED_SET, env_kwargs, vec_env)
     layouts = envs_mod.validation_layouts(n_eval_episodes)
     eval_env = envs_mod.make_vec_env(env_id, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)
-    venv, eval_env = wrap_for_training(venv, eval_env, params.get("approach_shaping"), gamma)
+    venv, eval_env = wrap_for_training(
+        venv, eval_env, params.get("approach_shaping"), gamma, params.get("final_leg_progress", "distance"), cfg.progress_weight(params)
+    )
     venv = envs_mod.normalize(venv, norm, training=True)
     eval_env = envs_mod.normalize(eval_env, norm, training=False)
     algo_cls = cfg.algo_class(algo)

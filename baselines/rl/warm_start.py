@@ -61,4 +61,30 @@ def warm_start(model: Any, folder: str | Path, init_log_std: float | None = None
         with open(path / "vecnormalize.pkl", "rb") as f:
             saved = pickle.load(f)
         vn.obs_rms = saved.obs_rms.copy()
-    return {"init_from": str(folder), "init_log_std": init_log_std, "obs_rms_count": None if vn is None else float(vn.obs_rms.count)}
+    out = {"init_from": str(folder), "init_log_std": init_log_std, "obs_rms_count": None if vn is None else float(vn.obs_rms.count)}
+    out.update(source_cost(path))
+    return out
+
+
+def source_cost(folder: Path) -> dict[str, Any]:
+    """What the source run cost, from its ``training.json``: its method, expert, expert queries, env steps, wall time.
+
+    Empty when the folder has no record or the record names no method (a plain RL run). A
+    fine-tuned imitation learner then reports ``<method>-<algo>`` (``dagger-ppo``) with the
+    source's expert queries, and its env steps counted from the source's.
+    """
+    import json
+
+    record_path = folder / "training.json"
+    if not record_path.is_file():
+        return {}
+    record = json.loads(record_path.read_text(encoding="utf-8"))
+    if "method" not in record:
+        return {}
+    return {
+        "source_method": record["method"],
+        "expert": record.get("expert"),
+        "expert_queries": int(record.get("expert_queries") or 0),
+        "source_env_steps": int(record.get("env_steps") or 0),
+        "source_wall_time_s": record.get("wall_time_s"),
+    }
