@@ -19,7 +19,7 @@ which rewards the decrease of d, the return then tracks the decrease of an estim
 length still to go (d + R |alpha|), the potential Ng et al. recommend (an estimate of the value).
 The exp term adds a slope inside the last metres, where the progress term's is small. The w_fh term
 is the same arc on the final leg only, shifted to be non-negative: traced on validation, PPO's
-learners hardly steer toward the final waypoint in the last 3 m (it drifts from 40 to 90 degrees
+learners hardly steer toward the final waypoint in the last 3 m (its bearing drifts from 40 to 90 degrees
 off while the steering stays within 0.1 rad), and with Phi >= 0 standing still costs
 (1 - gamma) Phi per step instead of earning it. gamma is the
 algorithm's discount and Phi is 0 after a terminal step (success or collision; a truncation keeps
