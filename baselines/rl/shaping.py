@@ -35,7 +35,7 @@ training device only: evaluation envs and the leaderboard never see it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 import numpy as np
@@ -82,11 +82,26 @@ class ApproachShapingConfig:
     @classmethod
     def from_mapping(cls, value: Mapping[str, Any]) -> "ApproachShapingConfig":
         """From the YAML's ``approach_shaping: {weight: W, scale: S, heading_weight: H, ...}``; unknown keys raise ValueError."""
-        keys = ("weight", "scale", "heading_weight", "turn_radius", "final_heading_weight")
+        keys = tuple(f.name for f in fields(cls))
         if not isinstance(value, Mapping):
             raise ValueError(f"approach_shaping must be a mapping of {', '.join(keys)}; got {value!r}")
         check_keys(value, "approach_shaping", keys)
         return cls(**dict(value))
+
+
+def waypoint_distance(obs: np.ndarray) -> np.ndarray:
+    """d, the distance from O_m to the current waypoint, of a batch of flat observations (n, size)."""
+    obs = np.asarray(obs, dtype=np.float64)
+    return np.hypot(obs[:, WAYPOINT_XY.start], obs[:, WAYPOINT_XY.start + 1])
+
+
+def last_observations(obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
+    """Each env's observation at the end of the step: SB3's ``terminal_observation`` where it was reset, else ``obs``."""
+    last = np.array(obs, dtype=np.float64)
+    for i in np.flatnonzero(dones):
+        if "terminal_observation" in infos[i]:
+            last[i] = infos[i]["terminal_observation"]
+    return last
 
 
 def approach_potential(obs: np.ndarray, config: ApproachShapingConfig) -> np.ndarray:
@@ -95,7 +110,7 @@ def approach_potential(obs: np.ndarray, config: ApproachShapingConfig) -> np.nda
     x, y = obs[:, WAYPOINT_XY.start], obs[:, WAYPOINT_XY.start + 1]
     is_final = obs[:, IS_FINAL] > 0.5
     alpha = np.abs(np.arctan2(y, x))
-    final = is_final * (config.weight * np.exp(-np.hypot(x, y) / config.scale) + config.final_heading_weight * config.turn_radius * (math.pi - alpha))
+    final = is_final * (config.weight * np.exp(-waypoint_distance(obs) / config.scale) + config.final_heading_weight * config.turn_radius * (math.pi - alpha))
     return final - config.heading_weight * config.turn_radius * alpha
 
 
@@ -117,12 +132,9 @@ class ApproachShaping(VecEnvWrapper):
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         phi_next = approach_potential(obs, self.config)
-        phi_end = phi_next.copy()
-        for i in np.flatnonzero(dones):
-            info = infos[i]
-            if info.get("TimeLimit.truncated", False) and "terminal_observation" in info:
-                phi_end[i] = approach_potential(np.asarray(info["terminal_observation"])[None], self.config)[0]
-            else:
+        phi_end = approach_potential(last_observations(obs, dones, infos), self.config)
+        for i in np.flatnonzero(dones):  # Phi = 0 after a terminal step; a truncation keeps its last Phi
+            if not (infos[i].get("TimeLimit.truncated", False) and "terminal_observation" in infos[i]):
                 phi_end[i] = 0.0
         shaping = self.gamma * phi_end - self._phi
         self._phi = phi_next  # the next episode's first observation for the envs that were reset
@@ -144,12 +156,6 @@ def check_final_leg_progress(value: Any) -> str:
     if value not in FINAL_LEG_PROGRESS:
         raise ValueError(f"final_leg_progress must be one of {list(FINAL_LEG_PROGRESS)}, got {value!r}")
     return str(value)
-
-
-def waypoint_distance(obs: np.ndarray) -> np.ndarray:
-    """d, the distance from O_m to the current waypoint, of a batch of flat observations (n, size)."""
-    obs = np.asarray(obs, dtype=np.float64)
-    return np.hypot(obs[:, WAYPOINT_XY.start], obs[:, WAYPOINT_XY.start + 1])
 
 
 class BestProgressOnFinalLeg(VecEnvWrapper):
@@ -189,10 +195,8 @@ class BestProgressOnFinalLeg(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         d_next = waypoint_distance(obs)
         final_next = np.asarray(obs)[:, IS_FINAL] > 0.5
-        d_end, final_end = d_next.copy(), final_next.copy()  # the step's own last observation
-        for i in np.flatnonzero(dones):
-            last = np.asarray(infos[i]["terminal_observation"])[None]
-            d_end[i], final_end[i] = waypoint_distance(last)[0], last[0, IS_FINAL] > 0.5
+        last = last_observations(obs, dones, infos)  # the step's own last observation
+        d_end, final_end = waypoint_distance(last), last[:, IS_FINAL] > 0.5
         on_leg = self._final & final_end
         best_end = np.minimum(self._best, d_end)
         correction = np.where(on_leg, self.progress_weight * ((self._best - best_end) - (self._d - d_end)), 0.0)
