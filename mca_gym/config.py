@@ -134,6 +134,8 @@ class WaypointEnvSettings:
     safety_margin: float
     """m."""
     n_substeps: int
+    final_leg_starts: float = 0.0
+    """Probability that a reset starts on the layout's final leg (:mod:`mca_gym.scenarios.curriculum`)."""
 
     def apply(self, env: Any) -> None:
         """Set each setting as an attribute of the env of the same name."""
@@ -149,8 +151,10 @@ def waypoint_env_settings(
     reward_weights: Any,
     safety_margin: Any,
     n_substeps: Any,
+    final_leg_starts: Any = 0.0,
 ) -> WaypointEnvSettings:
     """Check the MCAWaypoint constructor arguments; ValueError naming the field otherwise."""
+    from mca_gym.scenarios.curriculum import check_final_leg_starts
     from mca_gym.scenarios.generator import DIFFICULTIES, SUITES  # here: the generator imports the vehicle, not config
     from mca_gym.validation import check_env_numbers
     from mca_gym.simulator.vehicle import VehicleParams
@@ -168,4 +172,5 @@ def waypoint_env_settings(
         reward_weights=from_mapping(RewardWeights, reward_weights, "reward_weights"),
         safety_margin=float(margin),
         n_substeps=int(substeps),
+        final_leg_starts=check_final_leg_starts(final_leg_starts),
     )

@@ -203,6 +203,11 @@ def test_formation_v0_shared_ppo(tmp_path):
     run_dir = run(tmp_path, "ppo", 256, env="formation_v0", n_envs=1, tiny=["n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]"])
     record = check_run_files(run_dir, "ppo", "formation_v0", 256)
     assert record["num_envs_vectorized"] >= 1
+    # Validation plays whole formations on the first validation layouts, one history row per evaluation.
+    assert record["eval_layouts"] == [1_000_000]
+    rows = record["round_history"]
+    assert rows and all(row["validation"]["episodes"] == 1 for row in rows)
+    assert rows[0]["validation"]["steering_rate_rms_rad_s"] > 0.0  # the followers steered
 
 
 # ------------------------------------------------------------- hyperparameters
@@ -325,3 +330,46 @@ def test_layout_cycle_order():
     reference.reset(options={"layout_seed": 1_000_007})
     np.testing.assert_array_equal(wp[1], np.array(reference.unwrapped.scenario.waypoints))
     np.testing.assert_array_equal(wp[0], wp[2])
+
+
+class StubFormationThatEnds(StubFormation):
+    """The stub with an outcome: after 5 steps it terminates, with success on even episodes and a
+    contact on odd ones; its reset infos say neither (as formation_v0's)."""
+
+    def reset(self, seed=None, options=None):
+        self.episode = getattr(self, "episode", -1) + 1
+        self.layout_seed = (options or {}).get("layout_seed")
+        obs, _ = super().reset(seed, options)
+        return obs, {a: {"is_success": False, "collision": False, "marker": "reset"} for a in self.agents}
+
+    def step(self, actions):
+        obs, rewards, _, truncs, _ = super().step(actions)
+        done = self.t >= 5
+        success = done and self.episode % 2 == 0
+        terms = dict.fromkeys(truncs, done)
+        infos = {a: {"is_success": success, "collision": False} for a in truncs}
+        self.agents = [] if done else self.agents
+        return obs, rewards, terms, dict.fromkeys(truncs, False), infos
+
+
+def test_formation_stack_keeps_the_last_steps_infos_through_supersuits_autoreset(monkeypatch):
+    pytest.importorskip("supersuit")
+    from pettingzoo import ParallelEnv
+
+    cls = type("StubEndsEnv", (StubFormationThatEnds, ParallelEnv), {})
+    monkeypatch.setitem(rl_envs.PARALLEL_ENVS, "stub_ends_v0", lambda **kwargs: cls(**kwargs))
+    venv = rl_envs.make_vec_env("stub_ends_v0", 1, seed=0, layout_seeds=[7, 8])
+    venv.reset()
+    assert [info["marker"] for info in venv.venv.reset_infos] == ["reset", "reset"]
+    outcomes = []
+    for _ in range(10):
+        _, _, dones, infos = venv.step(np.zeros((2, 2), np.float32))
+        if dones.all():
+            assert all("reset_info" not in info for info in infos)
+            assert venv.venv.reset_infos[0]["marker"] == "reset"
+            outcomes.append([(info["is_success"], info["episode_contact"]) for info in infos])
+    # Episode 0 succeeds, episode 1 ends on a contact the followers' own flags do not report.
+    assert outcomes == [[(True, False)] * 2, [(False, True)] * 2]
+    layout_cycle = venv.venv.venv.venv.vec_envs[0].par_env.env
+    assert layout_cycle.layout_seeds == [7, 8] and layout_cycle.env.layout_seed == 7  # the third episode: the cycle again
+    venv.close()

@@ -158,13 +158,20 @@ class ValidationEvalCallback(EvalCallback):
     evaluations at different times (and of different runs) are comparable.
     """
 
-    def __init__(self, eval_env, eval_seed: int = 0, clock: Callable[[], float] | None = None, **kwargs) -> None:
+    def __init__(
+        self, eval_env, eval_seed: int = 0, clock: Callable[[], float] | None = None, entries_per_episode: int = 1, **kwargs
+    ) -> None:
         super().__init__(eval_env, **kwargs)
         self.eval_seed = int(eval_seed)
         self.last_success_rate: float | None = None
         self.clock = clock
         """The run's cumulative wall-clock time (s), for the history's ``wall_time_s``; None: no history
-        (the history needs the MCAWaypoint infos' ``steering``, ``collision`` and ``is_success``)."""
+        (the history needs the infos' ``steering``, ``is_success`` and ``collision`` or ``episode_contact``)."""
+        self.entries_per_episode = int(entries_per_episode)
+        """Vector entries that share one episode: the followers of one formation (1 for MCAWaypoint).
+        The history keeps one row per episode: its success, whether it ended on a contact, and the
+        mean over the entries of their RMS steering rate."""
+        self._parts: dict[int, list[tuple[bool, bool, float]]] = {}
         self.history: list[dict[str, Any]] = []
         """One row per evaluation, in the layout of ``baselines.rl.imitation``'s ``round_history``:
         ``cumulative_env_steps``, ``wall_time_s`` and ``validation`` (see :meth:`_episode_outcomes`)."""
@@ -180,7 +187,12 @@ class ValidationEvalCallback(EvalCallback):
         if "steering" in info:
             self._steering.setdefault(i, []).append(float(info["steering"]))
         if locals_["done"]:
-            self._episodes.append((bool(info.get("is_success")), bool(info.get("collision")), self._steering_rms(self._steering.pop(i, []))))
+            contact = info.get("episode_contact", info.get("collision"))  # the formation's, else the vehicle's
+            parts = self._parts.setdefault(i // self.entries_per_episode, [])
+            parts.append((bool(info.get("is_success")), bool(contact), self._steering_rms(self._steering.pop(i, []))))
+            if len(parts) == self.entries_per_episode:
+                success, contacts, rates = zip(*self._parts.pop(i // self.entries_per_episode))
+                self._episodes.append((success[0], any(contacts), float(np.mean(rates))))
 
     def _steering_rms(self, steering: list[float]) -> float:
         """RMS steering rate (rad/s) of one episode's actual steering angles (the leaderboard's metric)."""
@@ -195,7 +207,7 @@ class ValidationEvalCallback(EvalCallback):
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
         if due:
             self.eval_env.seed(self.eval_seed)
-            self._episodes, self._steering = [], {}
+            self._episodes, self._steering, self._parts = [], {}, {}
         keep_going = super()._on_step()
         if due and self._is_success_buffer:
             self.last_success_rate = float(np.mean(self._is_success_buffer))
@@ -214,7 +226,8 @@ class ValidationEvalCallback(EvalCallback):
         from baselines.rl.imitation import validation_summary
 
         success, collision, rates = (list(col) for col in zip(*self._episodes))
-        return validation_summary(success, collision, rates, int(sum(self.evaluations_length[-1])) if self.evaluations_length else 0)
+        steps = int(sum(self.evaluations_length[-1])) // self.entries_per_episode if self.evaluations_length else 0
+        return validation_summary(success, collision, rates, steps)
 
     def state(self) -> dict[str, Any]:
         """What a resumed run needs to go on: the best mean reward so far and the evaluation history."""

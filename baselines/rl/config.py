@@ -142,6 +142,7 @@ META_KEYS = {
     "env_kwargs": "keyword arguments of the environment (e.g. reward_weights: {...})",
     "approach_shaping": "potential-based shaping of the final approach for training: {weight: W, scale: SIGMA_M} (baselines/rl/shaping.py)",
     "final_leg_progress": "training reward's progress on the last leg: distance (the env's) or best (decrease of the best distance so far; baselines/rl/shaping.py)",
+    "final_leg_starts": "training curriculum: probability that a training episode starts on its layout's final leg (MCAWaypoint envs; mca_gym/scenarios/curriculum.py); validation never",
     "residual": "residual RL: learn a correction of at most {bound: B} added to the analytic reference's action (baselines/rl/residual.py)",
 }
 """Keys of the YAML that the script uses itself (not passed to the algorithm)."""
@@ -160,6 +161,7 @@ NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon
 ENV_KWARGS_SET_BY_SCRIPT = {
     "seed_set": "training always uses seed_set='train' and evaluation seed_set='validation'",
     "render_mode": "training does not render",
+    "final_leg_starts": "set the top-level final_leg_starts instead, which reaches the training env only (validation episodes are whole layouts)",
 }
 
 
@@ -296,6 +298,13 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
             check_final_leg_progress(params["final_leg_progress"])
         except ValueError as exc:
             raise ConfigError(f"{source}: {exc}") from exc
+    if params.get("final_leg_starts") is not None:
+        from mca_gym.scenarios.curriculum import check_final_leg_starts
+
+        try:
+            check_final_leg_starts(params["final_leg_starts"])
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {exc}") from exc
     if params.get("residual") is not None:
         from baselines.rl.residual import ResidualConfig
 
@@ -306,6 +315,23 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
     for key in ("n_timesteps", "n_envs"):
         if key in params and (isinstance(params[key], bool) or not isinstance(params[key], (int, float)) or params[key] < 1):
             raise ConfigError(f"{source}: {key} must be a positive integer, got {params[key]!r}")
+
+
+def training_env_kwargs(params: Mapping[str, Any], env_id: str) -> dict[str, Any]:
+    """The training env's keyword arguments: ``env_kwargs`` plus the curriculum's ``final_leg_starts``.
+
+    The validation env takes ``env_kwargs`` alone. ConfigError when ``final_leg_starts`` is set
+    for an env that has no final leg (anything but an MCAWaypoint id).
+    """
+    kwargs = dict(params.get("env_kwargs") or {})
+    p = params.get("final_leg_starts")
+    if p is not None and float(p) > 0.0:
+        from mca_gym.registration import WAYPOINT_VARIANTS
+
+        if env_id not in WAYPOINT_VARIANTS:
+            raise ConfigError(f"final_leg_starts applies to the MCAWaypoint envs {sorted(WAYPOINT_VARIANTS)}, not to {env_id}")
+        kwargs["final_leg_starts"] = float(p)
+    return kwargs
 
 
 def progress_weight(params: dict[str, Any]) -> float:

@@ -22,6 +22,7 @@ from typing import Any, Callable, Mapping
 
 import gymnasium as gym
 import numpy as np
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import mca_gym  # noqa: F401  (registers the environments)
@@ -82,6 +83,26 @@ def parallel_env_factory(env_id: str) -> Callable[..., Any]:
 
 
 # ----------------------------------------------------------------- wrappers
+class _LayoutSeedCycle:
+    """The layout seeds of an evaluation, in turn; a seeded reset starts again from the first."""
+
+    def __init__(self, layout_seeds: list[int]) -> None:
+        if not layout_seeds:
+            raise ConfigError("LayoutCycle needs at least one layout seed")
+        self.layout_seeds = [int(s) for s in layout_seeds]
+        self._next = 0
+
+    def options(self, seed: int | None, options: dict[str, Any] | None) -> dict[str, Any]:
+        """``options`` with the next ``layout_seed`` unless they name a layout already."""
+        if seed is not None:
+            self._next = 0
+        options = dict(options or {})
+        if "layout_seed" not in options and "scenario" not in options:
+            options["layout_seed"] = self.layout_seeds[self._next % len(self.layout_seeds)]
+            self._next += 1
+        return options
+
+
 class LayoutCycle(gym.Wrapper):
     """Reset to the given layout seeds in turn; ``reset(seed=...)`` starts again from the first.
 
@@ -90,19 +111,47 @@ class LayoutCycle(gym.Wrapper):
 
     def __init__(self, env: gym.Env, layout_seeds: list[int]) -> None:
         super().__init__(env)
-        if not layout_seeds:
-            raise ConfigError("LayoutCycle needs at least one layout seed")
-        self.layout_seeds = [int(s) for s in layout_seeds]
-        self._next = 0
+        self.cycle = _LayoutSeedCycle(layout_seeds)
+        self.layout_seeds = self.cycle.layout_seeds
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if seed is not None:
-            self._next = 0
-        options = dict(options or {})
-        if "layout_seed" not in options and "scenario" not in options:
-            options["layout_seed"] = self.layout_seeds[self._next % len(self.layout_seeds)]
-            self._next += 1
-        return self.env.reset(seed=seed, options=options)
+        return self.env.reset(seed=seed, options=self.cycle.options(seed, options))
+
+
+class ParallelLayoutCycle(BaseParallelWrapper):
+    """:class:`LayoutCycle` for a PettingZoo parallel env (the formation evaluation env)."""
+
+    def __init__(self, env, layout_seeds: list[int]) -> None:
+        super().__init__(env)
+        self.cycle = _LayoutSeedCycle(layout_seeds)
+        self.layout_seeds = self.cycle.layout_seeds
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        return self.env.reset(seed=seed, options=self.cycle.options(seed, options))
+
+
+class FinalStepInfos(BaseParallelWrapper):
+    """Below SuperSuit's vector wrapper: keep each episode's last infos, and say how it ended.
+
+    - SuperSuit's ``MarkovVectorEnv`` (3.11) autoresets a finished formation and merges the reset
+      infos *over* the last step's, so ``is_success`` and ``collision`` of the last step were
+      replaced by the reset's False and SB3's EvalCallback read a success rate of 0. Here reset
+      infos travel under one key, ``reset_info``, which :class:`SuperSuitAdapter` unpacks.
+    - A follower's ``collision`` is its own contact; the episode also ends on the leader's. The
+      last step's infos get ``episode_contact``: the episode ended on any vehicle's contact
+      (terminated without success).
+    """
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        observations, infos = self.env.reset(seed=seed, options=options)
+        return observations, {agent: {"reset_info": info} for agent, info in infos.items()}
+
+    def step(self, actions):
+        observations, rewards, terminations, truncations, infos = self.env.step(actions)
+        for agent, info in infos.items():
+            if terminations.get(agent):
+                info["episode_contact"] = not info.get("is_success", False)
+        return observations, rewards, terminations, truncations, infos
 
 
 def check_training_seed_set(seed_set: str) -> None:
@@ -175,7 +224,7 @@ def make_vec_env(
             raise ConfigError("vec_env 'native' draws its layouts from the seed set; evaluate on the pymunk env (dummy)")
         return make_native_vec_env(env_id, n_envs, seed, seed_set, env_kwargs, monitor_dir)
     if is_parallel_env(env_id):
-        return make_parallel_vec_env(env_id, n_envs, seed, seed_set, env_kwargs, vec_env)
+        return make_parallel_vec_env(env_id, n_envs, seed, seed_set, env_kwargs, vec_env, layout_seeds)
     if monitor_dir is not None:
         os.makedirs(monitor_dir, exist_ok=True)
     thunks = [
@@ -281,10 +330,12 @@ def make_parallel_vec_env(
     seed_set: str = TRAIN_SEED_SET,
     env_kwargs: Mapping[str, Any] | None = None,
     vec_env: str = "dummy",
+    layout_seeds: list[int] | None = None,
 ):
     """Followers of ``n_copies`` formations as one SB3 VecEnv (num_envs = n_copies * followers).
 
     Stack: ``parallel_env(seed_set=..., observation_format="flat", **env_kwargs)`` ->
+    [:class:`ParallelLayoutCycle` when ``layout_seeds`` are given] -> :class:`FinalStepInfos` ->
     ``supersuit.pettingzoo_env_to_vec_env_v1`` -> ``supersuit.concat_vec_envs_v1(...,
     base_class="stable_baselines3")`` -> :class:`SuperSuitAdapter` -> ``VecMonitor``.
     """
@@ -292,7 +343,9 @@ def make_parallel_vec_env(
     from stable_baselines3.common.vec_env import VecMonitor
 
     par_env = make_parallel_env(env_id, seed_set, env_kwargs)
-    vec = ss.pettingzoo_env_to_vec_env_v1(par_env)
+    if layout_seeds:
+        par_env = ParallelLayoutCycle(par_env, layout_seeds)
+    vec = ss.pettingzoo_env_to_vec_env_v1(FinalStepInfos(par_env))
     num_cpus = min(n_copies, os.cpu_count() or 1) if vec_env == "subproc" else 0
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*render_mode.*")
@@ -303,13 +356,18 @@ def make_parallel_vec_env(
 
 
 class SuperSuitAdapter(VecEnvWrapper):
-    """Fixes two gaps of SuperSuit's SB3 vector wrapper (3.11) for SB3 2.x.
+    """Fixes four gaps of SuperSuit's SB3 vector wrapper (3.11) for SB3 2.x.
 
     - ``seed()``: the wrapper forwards it to the Gymnasium ``ConcatVecEnv``, which has none
       (AttributeError when SB3 seeds the env); here the seed is kept and passed to the next reset.
     - truncation: the wrapper merges terminations and truncations into ``dones`` and drops which
       was which; here a truncated episode gets ``info["TimeLimit.truncated"] = True`` so that SB3
       bootstraps the value at a time limit instead of treating it as a terminal state.
+    - reset infos: :class:`FinalStepInfos` below SuperSuit keeps them under ``reset_info`` (so
+      that the autoreset cannot overwrite the last step's); here they are unpacked into
+      ``reset_infos`` and taken out of the step infos.
+    - ``get_attr``: the wrapper asks the Gymnasium ``ConcatVecEnv``, which has none; here entry
+      i's attribute is read from its formation's parallel env (in-process copies).
 
     Both go to the Gymnasium vector env the SuperSuit wrapper holds (``self.venv.venv``).
     """
@@ -321,6 +379,10 @@ class SuperSuitAdapter(VecEnvWrapper):
     def get_attr(self, attr_name: str, indices=None):
         if attr_name == "render_mode":  # SuperSuit's wrapper cannot answer it (SB3 would warn)
             return [getattr(self.venv, "render_mode", None)] * len(self._get_indices(indices))
+        copies = getattr(self.venv.venv, "vec_envs", None)  # in-process copies: ask each entry's parallel env
+        if copies and all(hasattr(c, "par_env") for c in copies):
+            per_copy = self.num_envs // len(copies)
+            return [getattr(copies[i // per_copy].par_env, attr_name) for i in self._get_indices(indices)]
         return self.venv.get_attr(attr_name, indices)
 
     def seed(self, seed: int | None = None):
@@ -330,7 +392,7 @@ class SuperSuitAdapter(VecEnvWrapper):
     def reset(self):
         obs, infos = self.venv.venv.reset(seed=self._pending_seed)
         self._pending_seed = None
-        self.venv.reset_infos = self.reset_infos = list(infos)
+        self.venv.reset_infos = self.reset_infos = [info.get("reset_info", info) for info in infos]
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -342,6 +404,9 @@ class SuperSuitAdapter(VecEnvWrapper):
         truncations = np.asarray(truncations, dtype=bool)
         dones = terminations | truncations
         infos = [dict(info) for info in infos]
+        for i, info in enumerate(infos):
+            if "reset_info" in info:  # an autoreset: its infos are the next episode's reset infos
+                self.reset_infos[i] = info.pop("reset_info")
         for i in np.flatnonzero(dones):
             infos[i]["TimeLimit.truncated"] = bool(truncations[i] and not terminations[i])
         return obs, np.asarray(rewards, dtype=np.float32), dones, infos

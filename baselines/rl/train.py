@@ -236,11 +236,13 @@ def train(args: TrainArgs) -> Path:
 
     # -------------------------------------------------------------------- envs
     venv = envs_mod.make_vec_env(
-        args.env, n_envs, run_seed, envs_mod.TRAIN_SEED_SET, env_kwargs, args.vec_env, monitor_dir=str(run_dir / "monitor")
+        args.env, n_envs, run_seed, envs_mod.TRAIN_SEED_SET, cfg.training_env_kwargs(params, args.env), args.vec_env,
+        monitor_dir=str(run_dir / "monitor"),
     )
     eval_env = None
+    has_layouts = envs_mod.is_mca_env(args.env) or envs_mod.is_parallel_env(args.env)  # the project's envs
     if args.eval_freq > 0 and args.n_eval_episodes > 0:
-        layouts = envs_mod.validation_layouts(args.n_eval_episodes) if envs_mod.is_mca_env(args.env) else None
+        layouts = envs_mod.validation_layouts(args.n_eval_episodes) if has_layouts else None
         eval_env = envs_mod.make_vec_env(args.env, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)
     from baselines.rl.shaping import wrap_for_training
 
@@ -308,7 +310,7 @@ def train(args: TrainArgs) -> Path:
         "observation_format": "flat" if envs_mod.is_mca_env(args.env) else None,
         "train_seed_set": envs_mod.TRAIN_SEED_SET,
         "eval_seed_set": envs_mod.EVAL_SEED_SET,
-        "eval_layouts": None if eval_env is None or not envs_mod.is_mca_env(args.env) else envs_mod.validation_layouts(args.n_eval_episodes),
+        "eval_layouts": None if eval_env is None or not has_layouts else envs_mod.validation_layouts(args.n_eval_episodes),
         "total_timesteps": total,
         "n_envs": n_envs,
         "num_envs_vectorized": int(venv.num_envs),
@@ -371,11 +373,14 @@ def train(args: TrainArgs) -> Path:
     )
     callbacks.append(checkpoint)
     if eval_env is not None:
+        # A formation's followers are several entries of one episode (the eval env holds one formation).
+        entries = eval_env.num_envs if envs_mod.is_parallel_env(args.env) else 1
         eval_cb = ValidationEvalCallback(
             eval_env,
             eval_seed=0,
-            clock=(lambda: wall_before + time.time() - started) if envs_mod.is_mca_env(args.env) else None,
-            n_eval_episodes=args.n_eval_episodes,
+            clock=(lambda: wall_before + time.time() - started) if has_layouts else None,
+            entries_per_episode=entries,
+            n_eval_episodes=args.n_eval_episodes * entries,
             eval_freq=max(1, args.eval_freq // venv.num_envs),
             log_path=str(run_dir),  # -> RUN/evaluations.npz
             deterministic=True,

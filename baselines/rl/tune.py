@@ -134,12 +134,11 @@ def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eva
     """(model, eval_env) of one trial: the training stack of ``baselines.rl.train`` without checkpoints."""
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
-
     env_kwargs = params.get("env_kwargs") or {}
     norm = cfg.normalize_settings(params)
     gamma = float(params.get("gamma", 0.99))
     n_envs = int(params.get("n_envs", 1))
-    venv = envs_mod.make_vec_env(env_id, n_envs, seed, envs_mod.TRAIN_SEED_SET, env_kwargs, vec_env)
+    venv = envs_mod.make_vec_env(env_id, n_envs, seed, envs_mod.TRAIN_SEED_SET, cfg.training_env_kwargs(params, env_id), vec_env)
     layouts = envs_mod.validation_layouts(n_eval_episodes)
     eval_env = envs_mod.make_vec_env(env_id, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)
     venv, eval_env = wrap_for_training(

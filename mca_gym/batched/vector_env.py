@@ -36,7 +36,9 @@ Arguments
     ``num_envs``, ``difficulty``, ``seed_set``, ``observation_format`` (``"flat"`` only),
     ``vehicle``, ``sensors``, ``reward_weights``, ``safety_margin``, ``n_substeps``,
     ``scenario`` (one fixed layout for every episode), ``autoreset_mode``, ``layout_pool``,
-    ``layout_cache_size``, ``backend`` (``"numpy"``, the default, or ``"numba"``: the compiled
+    ``layout_cache_size``, ``final_leg_starts`` (a training curriculum: the probability that a
+    reset starts on the layout's final leg, drawn with episode i's generator after its layout,
+    as :class:`~mca_gym.envs.waypoint.MCAWaypointEnv` draws it), ``backend`` (``"numpy"``, the default, or ``"numba"``: the compiled
     loops of :mod:`mca_gym.batched.numba_kernels`, same results), ``render_mode`` (None only),
     ``disturbances`` (all off only: a non-default value raises ValueError; the pymunk env has them).
 """
@@ -59,7 +61,8 @@ from mca_gym.batched.state import BatchState, ObstacleGeometry
 from mca_gym.config import RewardWeights, SensorConfig, waypoint_env_settings
 from mca_gym.disturbances import load_disturbances
 from mca_gym.envs.waypoint import CONTROL_PERIOD
-from mca_gym.scenarios.generator import SUITES
+from mca_gym.scenarios.curriculum import final_leg_scenario
+from mca_gym.scenarios.generator import SUITES, generate_scenario
 from mca_gym.tasks.observation import ObservationLayout
 from mca_gym.scenarios.schema import ScenarioSpec, load_scenario
 from mca_gym.simulator.sensors import Lidar
@@ -96,6 +99,7 @@ class MCAWaypointVectorEnv(VectorEnv):
         backend: str = "numpy",
         render_mode: str | None = None,
         disturbances: Any = None,
+        final_leg_starts: float = 0.0,
     ) -> None:
         if load_disturbances(disturbances).active:
             raise ValueError(
@@ -105,7 +109,7 @@ class MCAWaypointVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         settings = waypoint_env_settings(
-            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps
+            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps, final_leg_starts
         )
         if observation_format != "flat":
             raise ValueError(f"observation_format must be 'flat' for the native vector env, got {observation_format!r}")
@@ -129,10 +133,10 @@ class MCAWaypointVectorEnv(VectorEnv):
         self.layout_pool = None if layout_pool is None else int(layout_pool)
         self._cache = LayoutCache(difficulty, self.vehicle_params, CONTROL_PERIOD, layout_cache_size)
         self._fixed: LayoutArrays | None = None
+        self._fixed_scenario = None
         if scenario is not None:
-            self._fixed = layout_arrays(
-                load_scenario(scenario, self.vehicle_params.radius, self.vehicle_params.v_max), CONTROL_PERIOD
-            )
+            self._fixed_scenario = load_scenario(scenario, self.vehicle_params.radius, self.vehicle_params.v_max)
+            self._fixed = layout_arrays(self._fixed_scenario, CONTROL_PERIOD)
         self.relative_angles = Lidar(self.sensor_config.n_rays, self.sensor_config.max_range).relative_angles
         self.observation_layout = ObservationLayout(
             n_rays=self.sensor_config.n_rays,
@@ -220,20 +224,31 @@ class MCAWaypointVectorEnv(VectorEnv):
             )
         return np.broadcast_to(arr, (self.num_envs,)).astype(np.int64)
 
-    def _draw_layout(self, i: int) -> LayoutArrays:
-        """Episode ``i``'s next layout, drawn with its generator like MCAWaypointEnv.reset."""
+    def _draw_layout_seed(self, i: int) -> int | None:
+        """Episode ``i``'s next layout seed, drawn with its generator like MCAWaypointEnv.reset (None: the fixed scenario)."""
         if self._fixed is not None:
-            return self._fixed
+            return None
         suite = SUITES[self.seed_set]
         if self.layout_pool:
             if not self._pool:
                 self._pool = [suite[int(self.np_random.integers(len(suite)))] for _ in range(self.layout_pool)]
-            return self._cache.get(self._pool[int(self._rngs[i].integers(len(self._pool)))])
-        return self._cache.get(suite[int(self._rngs[i].integers(len(suite)))])
+            return self._pool[int(self._rngs[i].integers(len(self._pool)))]
+        return suite[int(self._rngs[i].integers(len(suite)))]
+
+    def _layout(self, i: int, layout_seed: int | None) -> LayoutArrays:
+        """The arrays episode ``i`` starts from: the layout, or with probability ``final_leg_starts`` its final leg."""
+        if self.final_leg_starts and self._rngs[i].random() < self.final_leg_starts:
+            scenario = (
+                self._fixed_scenario if layout_seed is None
+                else generate_scenario(layout_seed, self.difficulty, self.vehicle_params)
+            )
+            return layout_arrays(final_leg_scenario(scenario, float(self._rngs[i].random())), CONTROL_PERIOD)
+        return self._fixed if layout_seed is None else self._cache.get(layout_seed)
 
     def _load(self, rows: np.ndarray, layout_seeds: np.ndarray | None) -> None:
         for k, i in enumerate(rows):
-            layout = self._draw_layout(i) if layout_seeds is None else self._cache.get(int(layout_seeds[k]))
+            seed = self._draw_layout_seed(i) if layout_seeds is None else int(layout_seeds[k])
+            layout = self._layout(i, seed)
             self.state.load(i, layout)
             self._any_moving = self._any_moving or bool(np.any(layout.obstacles[:, 5:7] != 0.0))
 

@@ -28,7 +28,10 @@ Rewards
 Starting State
     A layout from ``scenario`` (a dict, a JSON path or a :class:`Scenario`), else from
     ``options={"layout_seed": s}``, else a layout seed drawn from the ``seed_set`` suite with
-    the generator seeded by ``reset(seed=...)``.
+    the generator seeded by ``reset(seed=...)``. With ``final_leg_starts=p`` > 0 (a training
+    curriculum, :mod:`mca_gym.scenarios.curriculum`), each reset then starts, with probability
+    p drawn from the same generator, at rest on the layout's second-to-last waypoint with the
+    last as its only waypoint.
 
 Episode End
     Terminated on reaching the final waypoint (``info["is_success"]``) or on a collision;
@@ -42,7 +45,8 @@ Arguments
     size, and a camera that frames the layout or follows the vehicle), ``disturbances``
     (:class:`mca_gym.disturbances.Disturbances`, a dict or a YAML file path: sensing noise,
     actuation errors and model mismatch, all off by default; drawn from their own generator,
-    seeded by ``reset(seed=...)``; the policy-facing ``vehicle_params`` stay nominal).
+    seeded by ``reset(seed=...)``; the policy-facing ``vehicle_params`` stay nominal),
+    ``final_leg_starts`` (probability in [0, 1], default 0: see Starting State).
 
 Version History
     v0: initial release.
@@ -59,6 +63,7 @@ from gymnasium import spaces
 
 from mca_gym.config import RewardWeights, SensorConfig, from_mapping, waypoint_env_settings, waypoint_reward_terms
 from mca_gym.disturbances import DisturbanceModel, Disturbances, load_disturbances
+from mca_gym.scenarios.curriculum import final_leg_scenario
 from mca_gym.scenarios.generator import SUITES, generate_scenario
 from mca_gym.tasks.observation import ObservationLayout, fill_waypoint_observation
 from mca_gym.envs.rendering import RenderConfig, RenderingMixin
@@ -94,9 +99,10 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         render_mode: str | None = None,
         render_config: RenderConfig | Mapping[str, Any] | None = None,
         disturbances: Disturbances | Mapping[str, Any] | str | None = None,
+        final_leg_starts: float = 0.0,
     ) -> None:
         settings = waypoint_env_settings(
-            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps
+            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps, final_leg_starts
         )
         if observation_format not in ("dict", "flat"):
             raise ValueError(f"observation_format must be 'dict' or 'flat', got {observation_format!r}")
@@ -147,6 +153,8 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
             suite = SUITES[self.seed_set]
             layout_seed = suite[int(self.np_random.integers(len(suite)))]
             scenario = generate_scenario(layout_seed, self.difficulty, self.vehicle_params)
+        if self.final_leg_starts and self.np_random.random() < self.final_leg_starts:
+            scenario = final_leg_scenario(scenario, float(self.np_random.random()))
         self.scenario = scenario
         params = self.vehicle_params
         if self._disturbance is not None:  # the true vehicle; policies keep the nominal vehicle_params

@@ -1,0 +1,180 @@
+"""Final-leg starts (mca_gym.scenarios.curriculum): the scenario by hand, both MCAWaypoint front
+ends draw them alike, the analytic reference completes them, and bad values raise one clear error."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mca_gym  # noqa: F401
+from mca_gym.batched import MCAWaypointVectorEnv
+from mca_gym.scenarios.curriculum import final_leg_scenario
+from mca_gym.scenarios.generator import generate_scenario
+from mca_gym.scenarios.schema import Scenario
+
+TURN = Scenario(
+    start=(0.0, 0.0, 0.0),
+    waypoints=((10.0, 0.0, 1.0), (10.0, 10.0, 1.0), (20.0, 10.0, 0.0)),
+    time_limit=90.0,
+    name="turn",
+)
+
+
+# ------------------------------------------------------------------ by hand
+@pytest.mark.parametrize("blend, heading", [(0.0, math.pi / 2), (1.0, 0.0), (0.5, math.pi / 4), (0.25, 3 * math.pi / 8)])
+def test_final_leg_of_a_right_turn_by_hand(blend, heading):
+    # Arriving at (10, 10) northward (pi/2), the last leg heads east (0).
+    leg = final_leg_scenario(TURN, blend)
+    assert leg.start[:2] == (10.0, 10.0)
+    assert leg.start[2] == pytest.approx(heading, abs=1e-12)
+    assert leg.waypoints == ((20.0, 10.0, 0.0),)
+    assert leg.time_limit == 40.0  # 10 m / 0.5 m/s + 20 s, the generator's rule for one leg
+    assert leg.name == "turn-final-leg"
+    assert (leg.obstacles, leg.walls, leg.e_dis, leg.e_angle) == (TURN.obstacles, TURN.walls, TURN.e_dis, TURN.e_angle)
+
+
+def test_two_waypoints_arrive_from_the_start_and_one_waypoint_is_the_final_leg():
+    two = Scenario(start=(0.0, 0.0, 0.0), waypoints=((0.0, -8.0, 1.0), (6.0, -8.0, 0.0)))
+    leg = final_leg_scenario(two, 0.0)
+    assert leg.start == pytest.approx((0.0, -8.0, -math.pi / 2))
+    assert leg.time_limit == 32.0  # 6 / 0.5 + 20
+    one = Scenario(start=(0.0, 0.0, 0.0), waypoints=((5.0, 0.0, 0.0),))
+    assert final_leg_scenario(one, 0.7) is one
+
+
+def test_the_heading_blend_takes_the_shorter_arc_across_pi():
+    # Incoming at +170 degrees, outgoing at -170 degrees: halfway is pi, not 0.
+    a, b = math.radians(170.0), math.radians(-170.0)
+    p1 = (10.0 * math.cos(a), 10.0 * math.sin(a))
+    p2 = (p1[0] + 10.0 * math.cos(b), p1[1] + 10.0 * math.sin(b))
+    s = Scenario(start=(0.0, 0.0, a), waypoints=((*p1, 1.0), (*p2, 0.0)))
+    assert abs(final_leg_scenario(s, 0.5).start[2]) == pytest.approx(math.pi, abs=1e-9)
+
+
+@pytest.mark.parametrize("blend", [-0.1, 1.5, float("nan")])
+def test_a_blend_outside_zero_one_raises(blend):
+    with pytest.raises(ValueError, match="blend"):
+        final_leg_scenario(TURN, blend)
+
+
+# ------------------------------------------------------------- environments
+def test_the_pymunk_env_starts_every_episode_on_the_final_leg_at_probability_one():
+    env = gym.make("MCAWaypoint-v0", final_leg_starts=1.0)
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        scenario = env.unwrapped.scenario
+        assert scenario.name.endswith("-final-leg") and len(scenario.waypoints) == 1
+        layout = generate_scenario(int(scenario.name.split("-")[1]), "cluttered")
+        np.testing.assert_allclose(info["pose"][:2], layout.waypoints[-2][:2])
+        np.testing.assert_allclose(info["target"][:2], layout.waypoints[-1][:2])
+        assert obs["is_final"][0] == 1.0
+    env.close()
+
+
+def test_the_mca_completes_final_leg_starts():
+    # The starts are feasible: the analytic reference reaches the last waypoint from each of them.
+    from baselines.mca_analytic import MCAPolicy
+
+    env = gym.make("MCAWaypoint-v0", observation_format="flat", final_leg_starts=1.0)
+    policy = MCAPolicy.from_env(env)
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs, deterministic=True)[0])
+            done = terminated or truncated
+        assert info["is_success"] and not info["collision"], env.unwrapped.scenario.name
+    env.close()
+
+
+def test_the_native_env_draws_the_same_starts_as_the_pymunk_env():
+    n, p = 8, 0.5
+    native = gym.make_vec("MCAWaypoint-v0", num_envs=n, vectorization_mode="vector_entry_point", final_leg_starts=p)
+    sync = gym.make_vec("MCAWaypoint-v0", num_envs=n, vectorization_mode="sync", observation_format="flat", final_leg_starts=p)
+    kinds = []
+    for seed in (3, 40):
+        obs_a, info_a = native.reset(seed=seed)
+        obs_b, info_b = sync.reset(seed=seed)
+        np.testing.assert_allclose(obs_a, obs_b, atol=1e-6)
+        np.testing.assert_allclose(info_a["pose"], info_b["pose"], atol=1e-12)
+        kinds += [len(s.waypoints) == 1 for s in sync.get_attr("scenario")]
+        rng = np.random.default_rng(seed)
+        for _ in range(40):
+            action = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+            obs_a, rew_a, *_ = native.step(action)
+            obs_b, rew_b, *_ = sync.step(action)
+        np.testing.assert_allclose(obs_a, obs_b, atol=1e-5)
+        np.testing.assert_allclose(rew_a, rew_b, atol=1e-6)
+    assert 0 < sum(kinds) < len(kinds)  # both kinds of start were compared
+    np.testing.assert_array_equal(native.unwrapped.state.n_wp == 1, kinds[n:])
+    native.close()
+    sync.close()
+
+
+def test_the_fraction_of_final_leg_starts_is_the_probability():
+    env = MCAWaypointVectorEnv(num_envs=400, final_leg_starts=0.3, layout_pool=50)
+    env.reset(seed=0)
+    fraction = float(np.mean(env.state.n_wp == 1))
+    assert 0.22 < fraction < 0.38  # 0.3 +- 3.5 standard deviations of 400 draws
+    off = MCAWaypointVectorEnv(num_envs=50)
+    off.reset(seed=0)
+    assert np.all(off.state.n_wp >= 4)  # the default never shortens a layout (they have 4-6 waypoints)
+
+
+@pytest.mark.parametrize("value", [1.5, -0.1, True, "half", float("nan"), None])
+def test_bad_final_leg_starts_raise_one_clear_error_in_both_envs(value):
+    for make in (
+        lambda: gym.make("MCAWaypoint-v0", final_leg_starts=value),
+        lambda: MCAWaypointVectorEnv(num_envs=2, final_leg_starts=value),
+    ):
+        with pytest.raises(ValueError, match="final_leg_starts must be a probability"):
+            make()
+
+
+# ---------------------------------------------------------------- training
+@pytest.mark.parametrize("value", [2.0, "often", True])
+def test_bad_final_leg_starts_in_the_yaml_name_the_key(value):
+    from baselines.rl import config as cfg
+
+    with pytest.raises(cfg.ConfigError, match="final_leg_starts must be a probability"):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "final_leg_starts": value}, "test")
+
+
+def test_final_leg_starts_reach_the_training_env_only_and_only_mcawaypoint():
+    from baselines.rl import config as cfg
+
+    with pytest.raises(cfg.ConfigError, match="env_kwargs.final_leg_starts may not be set"):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "env_kwargs": {"final_leg_starts": 0.5}}, "test")
+    with pytest.raises(cfg.ConfigError, match="final_leg_starts applies to the MCAWaypoint envs"):
+        cfg.training_env_kwargs({"final_leg_starts": 0.5}, "formation_v0")
+    params = {"env_kwargs": {"reward_weights": {"time": -0.1}}, "final_leg_starts": 0.5}
+    assert cfg.training_env_kwargs(params, "MCAWaypoint-v0") == {"reward_weights": {"time": -0.1}, "final_leg_starts": 0.5}
+    assert cfg.training_env_kwargs({"final_leg_starts": 0.0}, "formation_v0") == {}
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_train_builds_its_training_env_with_final_leg_starts_and_validates_on_whole_layouts(tmp_path, monkeypatch):
+    from baselines.rl import train as rl_train
+    from mca_gym.envs.waypoint import MCAWaypointEnv
+
+    seen: dict[str, list[float]] = {"native": [], "pymunk": []}
+    for name, cls in (("native", MCAWaypointVectorEnv), ("pymunk", MCAWaypointEnv)):
+        original = cls.__init__
+
+        def spy(self, *args, _original=original, _name=name, **kwargs):
+            _original(self, *args, **kwargs)
+            seen[_name].append(self.final_leg_starts)
+
+        monkeypatch.setattr(cls, "__init__", spy)
+    argv = [
+        "--env", "MCAWaypoint-v0", "--algo", "ppo", "--seed", "3", "--timesteps", "128", "--n-envs", "2",
+        "--vec", "native", "--out", str(tmp_path), "--eval-freq", "128", "--n-eval-episodes", "1", "--verbose", "0",
+        "--no-progress-bar", "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]",
+        "final_leg_starts=0.5",
+    ]  # fmt: skip
+    assert rl_train.main(argv) == 0
+    assert seen["native"] == [0.5]  # the training env
+    assert seen["pymunk"] and set(seen["pymunk"]) == {0.0}  # the validation env
