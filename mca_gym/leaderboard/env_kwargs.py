@@ -37,6 +37,7 @@ RESERVED: dict[str, str] = {
     "seed_set": "the suite's layout seeds decide the layouts",
     "difficulty": "it is another env: evaluate its own id",
     "max_episode_steps": "each layout's time limit ends its episode",
+    "final_leg_starts": "a training curriculum: an entry plays the suite's whole layouts",
 }
 #: Top-level key of the disturbances; a path without a dot is a key under it.
 DISTURBANCES = "disturbances"
