@@ -136,6 +136,8 @@ class WaypointEnvSettings:
     n_substeps: int
     final_leg_starts: float = 0.0
     """Probability that a reset starts on the layout's final leg (:mod:`mca_gym.scenarios.curriculum`)."""
+    e_dis: float | None = None
+    """E_dis of Algorithm 1 for every layout, in m (None: each layout's own, 0.5 for the generated ones)."""
 
     def apply(self, env: Any) -> None:
         """Set each setting as an attribute of the env of the same name."""
@@ -152,9 +154,12 @@ def waypoint_env_settings(
     safety_margin: Any,
     n_substeps: Any,
     final_leg_starts: Any = 0.0,
+    e_dis: Any = None,
 ) -> WaypointEnvSettings:
     """Check the MCAWaypoint constructor arguments; ValueError naming the field otherwise."""
     from mca_gym.scenarios.curriculum import check_final_leg_starts
+    from mca_gym.scenarios.schema import E_DIS_RANGE
+    from mca_gym.validation import check_number
     from mca_gym.scenarios.generator import DIFFICULTIES, SUITES  # here: the generator imports the vehicle, not config
     from mca_gym.validation import check_env_numbers
     from mca_gym.simulator.vehicle import VehicleParams
@@ -173,4 +178,5 @@ def waypoint_env_settings(
         safety_margin=float(margin),
         n_substeps=int(substeps),
         final_leg_starts=check_final_leg_starts(final_leg_starts),
+        e_dis=None if e_dis is None else check_number(e_dis, "e_dis", *E_DIS_RANGE, low_open=True),
     )

@@ -134,47 +134,98 @@ def test_bad_final_leg_starts_raise_one_clear_error_in_both_envs(value):
             make()
 
 
+@pytest.mark.parametrize("value", [0.0, -1.0, 11.0, "1", True, float("inf")])
+def test_bad_e_dis_raises_one_clear_error_in_both_envs(value):
+    for make in (
+        lambda: gym.make("MCAWaypoint-v0", e_dis=value),
+        lambda: MCAWaypointVectorEnv(num_envs=2, e_dis=value),
+    ):
+        with pytest.raises(ValueError, match="e_dis must be"):
+            make()
+
+
+def test_a_wider_e_dis_ends_final_legs_earlier_alike_in_both_envs():
+    # The MCA drives final-leg starts with E_dis = 3 m: each episode succeeds as soon as d <= 3 m,
+    # at the same step in both front ends, where the default 0.5 m would still be running.
+    from baselines.mca_analytic import MCAPolicy
+
+    n, kwargs = 4, {"final_leg_starts": 1.0, "e_dis": 3.0}
+    native = gym.make_vec("MCAWaypoint-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                          autoreset_mode="Disabled", **kwargs)
+    sync = gym.make_vec("MCAWaypoint-v0", num_envs=n, vectorization_mode="sync", observation_format="flat", **kwargs)
+    policy = MCAPolicy.from_env(sync.envs[0])
+    obs_a, _ = native.reset(seed=5)
+    obs_b, _ = sync.reset(seed=5)
+    assert all(s.e_dis == 3.0 for s in sync.get_attr("scenario"))
+    ended = np.zeros(n, dtype=bool)
+    for _ in range(700):
+        action = policy.predict(obs_b)[0]
+        obs_a, _, term_a, _, info_a = native.step(action)
+        obs_b, _, term_b, _, info_b = sync.step(action)
+        live = ~ended
+        np.testing.assert_array_equal(term_a[live], term_b[live])
+        for i in np.flatnonzero(live & term_b):
+            assert info_a["is_success"][i] and info_b["is_success"][i]
+            d = math.dist(info_b["pose"][i][:2], info_b["target"][i][:2])
+            assert 2.5 < d <= 3.0  # reached on crossing the 3 m circle (at up to 2 m/s x 0.1 s a step)
+        ended |= term_b
+        if ended.all():
+            break
+    assert ended.all()
+    native.close()
+    sync.close()
+
+
 # ---------------------------------------------------------------- training
-@pytest.mark.parametrize("value", [2.0, "often", True])
-def test_bad_final_leg_starts_in_the_yaml_name_the_key(value):
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ({"final_leg_starts": 2.0}, "train_env_kwargs.final_leg_starts must be a probability"),
+        ({"e_dis": -1.0}, r"train_env_kwargs.e_dis must be in \(0, 10\]"),
+        ({"reward_weights": {}}, "train_env_kwargs must be a mapping with keys among"),
+        ("often", "train_env_kwargs must be a mapping"),
+    ],
+)
+def test_bad_train_env_kwargs_in_the_yaml_name_the_key(value, message):
     from baselines.rl import config as cfg
 
-    with pytest.raises(cfg.ConfigError, match="final_leg_starts must be a probability"):
-        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "final_leg_starts": value}, "test")
+    with pytest.raises(cfg.ConfigError, match=message):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "train_env_kwargs": value}, "test")
 
 
-def test_final_leg_starts_reach_the_training_env_only_and_only_mcawaypoint():
+@pytest.mark.parametrize("key", ["final_leg_starts", "e_dis"])
+def test_the_curriculum_reaches_the_training_env_only_and_only_mcawaypoint(key):
     from baselines.rl import config as cfg
 
-    with pytest.raises(cfg.ConfigError, match="env_kwargs.final_leg_starts may not be set"):
-        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "env_kwargs": {"final_leg_starts": 0.5}}, "test")
-    with pytest.raises(cfg.ConfigError, match="final_leg_starts applies to the MCAWaypoint envs"):
-        cfg.training_env_kwargs({"final_leg_starts": 0.5}, "formation_v0")
-    params = {"env_kwargs": {"reward_weights": {"time": -0.1}}, "final_leg_starts": 0.5}
-    assert cfg.training_env_kwargs(params, "MCAWaypoint-v0") == {"reward_weights": {"time": -0.1}, "final_leg_starts": 0.5}
-    assert cfg.training_env_kwargs({"final_leg_starts": 0.0}, "formation_v0") == {}
+    with pytest.raises(cfg.ConfigError, match=f"env_kwargs.{key} may not be set"):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "env_kwargs": {key: 0.5}}, "test")
+    with pytest.raises(cfg.ConfigError, match="train_env_kwargs apply to the MCAWaypoint envs"):
+        cfg.training_env_kwargs({"train_env_kwargs": {key: 0.5}}, "formation_v0")
+    params = {"env_kwargs": {"reward_weights": {"time": -0.1}}, "train_env_kwargs": {key: 0.5}}
+    assert cfg.training_env_kwargs(params, "MCAWaypoint-v0") == {"reward_weights": {"time": -0.1}, key: 0.5}
+    assert cfg.training_env_kwargs({}, "formation_v0") == {}
 
 
 @pytest.mark.usefixtures("one_torch_thread")
-def test_train_builds_its_training_env_with_final_leg_starts_and_validates_on_whole_layouts(tmp_path, monkeypatch):
+def test_train_builds_its_training_env_with_the_curriculum_and_validates_on_the_task(tmp_path, monkeypatch):
     from baselines.rl import train as rl_train
     from mca_gym.envs.waypoint import MCAWaypointEnv
 
-    seen: dict[str, list[float]] = {"native": [], "pymunk": []}
+    seen: dict[str, list[tuple]] = {"native": [], "pymunk": []}
     for name, cls in (("native", MCAWaypointVectorEnv), ("pymunk", MCAWaypointEnv)):
         original = cls.__init__
 
         def spy(self, *args, _original=original, _name=name, **kwargs):
             _original(self, *args, **kwargs)
-            seen[_name].append(self.final_leg_starts)
+            seen[_name].append((self.final_leg_starts, self.e_dis))
 
         monkeypatch.setattr(cls, "__init__", spy)
     argv = [
         "--env", "MCAWaypoint-v0", "--algo", "ppo", "--seed", "3", "--timesteps", "128", "--n-envs", "2",
         "--vec", "native", "--out", str(tmp_path), "--eval-freq", "128", "--n-eval-episodes", "1", "--verbose", "0",
         "--no-progress-bar", "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]",
-        "final_leg_starts=0.5",
+        "train_env_kwargs={final_leg_starts: 0.5, e_dis: 1.0}",
     ]  # fmt: skip
     assert rl_train.main(argv) == 0
-    assert seen["native"] == [0.5]  # the training env
-    assert seen["pymunk"] and set(seen["pymunk"]) == {0.0}  # the validation env
+    assert seen["native"] == [(0.5, 1.0)]  # the training env
+    assert seen["pymunk"] and set(seen["pymunk"]) == {(0.0, None)}  # the validation env

@@ -200,7 +200,8 @@ def test_supersuit_shared_ppo_path_with_a_stub_env(tmp_path, monkeypatch):
 def test_formation_v0_shared_ppo(tmp_path):
     pytest.importorskip("supersuit")
     pytest.importorskip("mca_gym.envs.formation_v0")
-    run_dir = run(tmp_path, "ppo", 256, env="formation_v0", n_envs=1, tiny=["n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]"])
+    run_dir = run(tmp_path, "ppo", 256, "--eval-freq", "256", env="formation_v0", n_envs=1,
+                  tiny=["n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]"])
     record = check_run_files(run_dir, "ppo", "formation_v0", 256)
     assert record["num_envs_vectorized"] >= 1
     # Validation plays whole formations on the first validation layouts, one history row per evaluation.
@@ -208,6 +209,19 @@ def test_formation_v0_shared_ppo(tmp_path):
     rows = record["round_history"]
     assert rows and all(row["validation"]["episodes"] == 1 for row in rows)
     assert rows[0]["validation"]["steering_rate_rms_rad_s"] > 0.0  # the followers steered
+    # The one evaluation saved its model as best/: the leaderboard's formation runner agrees with its row.
+    from baselines.rl.imitation_formation import validate
+    from mca_gym.leaderboard.runners import FORMATION
+    from mca_gym.leaderboard.specs import parse_spec, policy_source
+
+    assert len(rows) == 1 and rows[0]["cumulative_env_steps"] == 256
+    source = policy_source(parse_spec(f"sb3:ppo:{run_dir / 'best' / 'model.zip'}", reference=FORMATION.reference, root=tmp_path))
+    runner = validate(None, "formation_v0", [1_000_000], source=source)
+    last = rows[-1]["validation"]
+    for key in ("episode_success", "episode_collision"):
+        assert last[key] == runner[key], key
+    for key in ("steering_rate_rms_rad_s", "formation_error_rms_m"):
+        assert last[key] == pytest.approx(runner[key], rel=1e-6), key
 
 
 # ------------------------------------------------------------- hyperparameters

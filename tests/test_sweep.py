@@ -51,6 +51,7 @@ def time_entries(tmp_path_factory):
         ('{"observation_format": "flat"}', "may not set 'observation_format'"),
         ('{"scenario": {}}', "may not set 'scenario'"),
         ('{"final_leg_starts": 0.5}', "may not set 'final_leg_starts'"),
+        ('{"e_dis": 1.0}', "may not set 'e_dis'"),
     ],
 )
 def test_bad_env_kwargs_are_one_value_error_naming_the_flag(text, expected):

@@ -170,12 +170,13 @@ class ValidationEvalCallback(EvalCallback):
         self.entries_per_episode = int(entries_per_episode)
         """Vector entries that share one episode: the followers of one formation (1 for MCAWaypoint).
         The history keeps one row per episode: its success, whether it ended on a contact, and the
-        mean over the entries of their RMS steering rate."""
-        self._parts: dict[int, list[tuple[bool, bool, float]]] = {}
+        means over the entries of their RMS steering rate and (formation) RMS formation error."""
+        self._parts: dict[int, list[tuple[bool, bool, float, float | None]]] = {}
+        self._formation_error: dict[int, list[float]] = {}
         self.history: list[dict[str, Any]] = []
         """One row per evaluation, in the layout of ``baselines.rl.imitation``'s ``round_history``:
         ``cumulative_env_steps``, ``wall_time_s`` and ``validation`` (see :meth:`_episode_outcomes`)."""
-        self._episodes: list[tuple[bool, bool, float]] = []
+        self._episodes: list[tuple[bool, bool, float, float | None]] = []
         self._steering: dict[int, list[float]] = {}
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
@@ -184,15 +185,22 @@ class ValidationEvalCallback(EvalCallback):
         if self.clock is None:
             return
         info, i = locals_["info"], int(locals_["i"])
-        if "steering" in info:
-            self._steering.setdefault(i, []).append(float(info["steering"]))
+        if "steering" in info:  # episodes start at rest, steering 0 (the reset's sample of the leaderboard's trace)
+            self._steering.setdefault(i, [0.0]).append(float(info["steering"]))
+        if "formation_error" in info:
+            self._formation_error.setdefault(i, []).append(float(info["formation_error"]))
         if locals_["done"]:
             contact = info.get("episode_contact", info.get("collision"))  # the formation's, else the vehicle's
+            errors = self._formation_error.pop(i, None)
             parts = self._parts.setdefault(i // self.entries_per_episode, [])
-            parts.append((bool(info.get("is_success")), bool(contact), self._steering_rms(self._steering.pop(i, []))))
+            parts.append((
+                bool(info.get("is_success")), bool(contact), self._steering_rms(self._steering.pop(i, [])),
+                None if not errors else float(np.sqrt(np.mean(np.square(errors)))),
+            ))  # fmt: skip
             if len(parts) == self.entries_per_episode:
-                success, contacts, rates = zip(*self._parts.pop(i // self.entries_per_episode))
-                self._episodes.append((success[0], any(contacts), float(np.mean(rates))))
+                success, contacts, rates, errors = zip(*self._parts.pop(i // self.entries_per_episode))
+                error = None if None in errors else float(np.mean(errors))
+                self._episodes.append((success[0], any(contacts), float(np.mean(rates)), error))
 
     def _steering_rms(self, steering: list[float]) -> float:
         """RMS steering rate (rad/s) of one episode's actual steering angles (the leaderboard's metric)."""
@@ -207,7 +215,7 @@ class ValidationEvalCallback(EvalCallback):
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
         if due:
             self.eval_env.seed(self.eval_seed)
-            self._episodes, self._steering, self._parts = [], {}, {}
+            self._episodes, self._steering, self._parts, self._formation_error = [], {}, {}, {}
         keep_going = super()._on_step()
         if due and self._is_success_buffer:
             self.last_success_rate = float(np.mean(self._is_success_buffer))
@@ -225,9 +233,11 @@ class ValidationEvalCallback(EvalCallback):
         """Rates and per-episode outcomes of the last evaluation, in layout order (as ``imitation.validate``)."""
         from baselines.rl.imitation import validation_summary
 
-        success, collision, rates = (list(col) for col in zip(*self._episodes))
-        steps = int(sum(self.evaluations_length[-1])) // self.entries_per_episode if self.evaluations_length else 0
-        return validation_summary(success, collision, rates, steps)
+        success, collision, rates, errors = (list(col) for col in zip(*self._episodes))
+        out = validation_summary(success, collision, rates, int(sum(self.evaluations_length[-1])) if self.evaluations_length else 0)
+        if None not in errors:  # the formation followers (as baselines.rl.imitation_formation.validate)
+            out.update(formation_error_rms_m=float(np.mean(errors)), episode_formation_error_rms_m=errors)
+        return out
 
     def state(self) -> dict[str, Any]:
         """What a resumed run needs to go on: the best mean reward so far and the evaluation history."""

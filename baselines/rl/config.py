@@ -142,7 +142,7 @@ META_KEYS = {
     "env_kwargs": "keyword arguments of the environment (e.g. reward_weights: {...})",
     "approach_shaping": "potential-based shaping of the final approach for training: {weight: W, scale: SIGMA_M} (baselines/rl/shaping.py)",
     "final_leg_progress": "training reward's progress on the last leg: distance (the env's) or best (decrease of the best distance so far; baselines/rl/shaping.py)",
-    "final_leg_starts": "training curriculum: probability that a training episode starts on its layout's final leg (MCAWaypoint envs; mca_gym/scenarios/curriculum.py); validation never",
+    "train_env_kwargs": "keyword arguments of the training env only, over env_kwargs: the curriculum's final_leg_starts (probability of a final-leg start) and e_dis (m); validation plays the task itself",
     "residual": "residual RL: learn a correction of at most {bound: B} added to the analytic reference's action (baselines/rl/residual.py)",
 }
 """Keys of the YAML that the script uses itself (not passed to the algorithm)."""
@@ -161,8 +161,12 @@ NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon
 ENV_KWARGS_SET_BY_SCRIPT = {
     "seed_set": "training always uses seed_set='train' and evaluation seed_set='validation'",
     "render_mode": "training does not render",
-    "final_leg_starts": "set the top-level final_leg_starts instead, which reaches the training env only (validation episodes are whole layouts)",
+    "final_leg_starts": "set it under train_env_kwargs, which reach the training env only (validation plays whole layouts)",
+    "e_dis": "set it under train_env_kwargs, which reach the training env only (validation plays the task's own E_dis)",
 }
+
+TRAIN_ENV_KWARGS = ("final_leg_starts", "e_dis")
+"""Keys of the YAML's ``train_env_kwargs``: MCAWaypoint curriculum settings of the training env."""
 
 
 # ----------------------------------------------------------------------- loading
@@ -298,13 +302,16 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
             check_final_leg_progress(params["final_leg_progress"])
         except ValueError as exc:
             raise ConfigError(f"{source}: {exc}") from exc
-    if params.get("final_leg_starts") is not None:
-        from mca_gym.scenarios.curriculum import check_final_leg_starts
+    train_kwargs = params.get("train_env_kwargs") or {}
+    if not isinstance(train_kwargs, dict) or set(train_kwargs) - set(TRAIN_ENV_KWARGS):
+        raise ConfigError(f"{source}: train_env_kwargs must be a mapping with keys among {list(TRAIN_ENV_KWARGS)}, got {train_kwargs!r}")
+    if train_kwargs:
+        from mca_gym.config import waypoint_env_settings
 
         try:
-            check_final_leg_starts(params["final_leg_starts"])
+            waypoint_env_settings("cluttered", "train", None, None, None, 0.5, 2, **train_kwargs)
         except ValueError as exc:
-            raise ConfigError(f"{source}: {exc}") from exc
+            raise ConfigError(f"{source}: train_env_kwargs.{exc}") from exc
     if params.get("residual") is not None:
         from baselines.rl.residual import ResidualConfig
 
@@ -318,19 +325,19 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
 
 
 def training_env_kwargs(params: Mapping[str, Any], env_id: str) -> dict[str, Any]:
-    """The training env's keyword arguments: ``env_kwargs`` plus the curriculum's ``final_leg_starts``.
+    """The training env's keyword arguments: ``env_kwargs`` with ``train_env_kwargs`` laid over them.
 
-    The validation env takes ``env_kwargs`` alone. ConfigError when ``final_leg_starts`` is set
-    for an env that has no final leg (anything but an MCAWaypoint id).
+    The validation env takes ``env_kwargs`` alone. ConfigError when ``train_env_kwargs`` are set
+    for an env without that curriculum (anything but an MCAWaypoint id).
     """
     kwargs = dict(params.get("env_kwargs") or {})
-    p = params.get("final_leg_starts")
-    if p is not None and float(p) > 0.0:
+    extra = dict(params.get("train_env_kwargs") or {})
+    if extra:
         from mca_gym.registration import WAYPOINT_VARIANTS
 
         if env_id not in WAYPOINT_VARIANTS:
-            raise ConfigError(f"final_leg_starts applies to the MCAWaypoint envs {sorted(WAYPOINT_VARIANTS)}, not to {env_id}")
-        kwargs["final_leg_starts"] = float(p)
+            raise ConfigError(f"train_env_kwargs apply to the MCAWaypoint envs {sorted(WAYPOINT_VARIANTS)}, not to {env_id}")
+        kwargs.update(extra)
     return kwargs
 
 

@@ -38,13 +38,15 @@ Arguments
     ``scenario`` (one fixed layout for every episode), ``autoreset_mode``, ``layout_pool``,
     ``layout_cache_size``, ``final_leg_starts`` (a training curriculum: the probability that a
     reset starts on the layout's final leg, drawn with episode i's generator after its layout,
-    as :class:`~mca_gym.envs.waypoint.MCAWaypointEnv` draws it), ``backend`` (``"numpy"``, the default, or ``"numba"``: the compiled
+    as :class:`~mca_gym.envs.waypoint.MCAWaypointEnv` draws it), ``e_dis`` (Algorithm 1's E_dis for
+    every layout, m; None: the layout's own), ``backend`` (``"numpy"``, the default, or ``"numba"``: the compiled
     loops of :mod:`mca_gym.batched.numba_kernels`, same results), ``render_mode`` (None only),
     ``disturbances`` (all off only: a non-default value raises ValueError; the pymunk env has them).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping
 
 import numpy as np
@@ -100,6 +102,7 @@ class MCAWaypointVectorEnv(VectorEnv):
         render_mode: str | None = None,
         disturbances: Any = None,
         final_leg_starts: float = 0.0,
+        e_dis: float | None = None,
     ) -> None:
         if load_disturbances(disturbances).active:
             raise ValueError(
@@ -109,7 +112,7 @@ class MCAWaypointVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         settings = waypoint_env_settings(
-            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps, final_leg_starts
+            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps, final_leg_starts, e_dis
         )
         if observation_format != "flat":
             raise ValueError(f"observation_format must be 'flat' for the native vector env, got {observation_format!r}")
@@ -249,6 +252,8 @@ class MCAWaypointVectorEnv(VectorEnv):
         for k, i in enumerate(rows):
             seed = self._draw_layout_seed(i) if layout_seeds is None else int(layout_seeds[k])
             layout = self._layout(i, seed)
+            if self.e_dis is not None:
+                layout = dataclasses.replace(layout, e_dis=self.e_dis)
             self.state.load(i, layout)
             self._any_moving = self._any_moving or bool(np.any(layout.obstacles[:, 5:7] != 0.0))
 

@@ -46,7 +46,9 @@ Arguments
     (:class:`mca_gym.disturbances.Disturbances`, a dict or a YAML file path: sensing noise,
     actuation errors and model mismatch, all off by default; drawn from their own generator,
     seeded by ``reset(seed=...)``; the policy-facing ``vehicle_params`` stay nominal),
-    ``final_leg_starts`` (probability in [0, 1], default 0: see Starting State).
+    ``final_leg_starts`` (probability in [0, 1], default 0: see Starting State), ``e_dis``
+    (E_dis of Algorithm 1 in m for every layout, in (0, 10]; default None: the layout's own,
+    0.5 m for generated layouts; a training curriculum or a sweep, never a leaderboard entry).
 
 Version History
     v0: initial release.
@@ -54,6 +56,7 @@ Version History
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Mapping
 
@@ -100,9 +103,10 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         render_config: RenderConfig | Mapping[str, Any] | None = None,
         disturbances: Disturbances | Mapping[str, Any] | str | None = None,
         final_leg_starts: float = 0.0,
+        e_dis: float | None = None,
     ) -> None:
         settings = waypoint_env_settings(
-            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps, final_leg_starts
+            difficulty, seed_set, vehicle, sensors, reward_weights, safety_margin, n_substeps, final_leg_starts, e_dis
         )
         if observation_format not in ("dict", "flat"):
             raise ValueError(f"observation_format must be 'dict' or 'flat', got {observation_format!r}")
@@ -155,6 +159,8 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
             scenario = generate_scenario(layout_seed, self.difficulty, self.vehicle_params)
         if self.final_leg_starts and self.np_random.random() < self.final_leg_starts:
             scenario = final_leg_scenario(scenario, float(self.np_random.random()))
+        if self.e_dis is not None:
+            scenario = dataclasses.replace(scenario, e_dis=self.e_dis)
         self.scenario = scenario
         params = self.vehicle_params
         if self._disturbance is not None:  # the true vehicle; policies keep the nominal vehicle_params

@@ -38,6 +38,7 @@ RESERVED: dict[str, str] = {
     "difficulty": "it is another env: evaluate its own id",
     "max_episode_steps": "each layout's time limit ends its episode",
     "final_leg_starts": "a training curriculum: an entry plays the suite's whole layouts",
+    "e_dis": "the task's tolerance: an entry is scored on the layouts' own E_dis",
 }
 #: Top-level key of the disturbances; a path without a dot is a key under it.
 DISTURBANCES = "disturbances"
