@@ -124,24 +124,17 @@ def test_the_fraction_of_final_leg_starts_is_the_probability():
     assert np.all(off.state.n_wp >= 4)  # the default never shortens a layout (they have 4-6 waypoints)
 
 
-@pytest.mark.parametrize("value", [1.5, -0.1, True, "half", float("nan"), None])
-def test_bad_final_leg_starts_raise_one_clear_error_in_both_envs(value):
-    for make in (
-        lambda: gym.make("MCAWaypoint-v0", final_leg_starts=value),
-        lambda: MCAWaypointVectorEnv(num_envs=2, final_leg_starts=value),
-    ):
-        with pytest.raises(ValueError, match="final_leg_starts must be a probability"):
-            make()
+BAD_CURRICULUM = [("final_leg_starts", v, "final_leg_starts must be a probability") for v in (1.5, -0.1, True, "half", float("nan"), None)] + [
+    ("e_dis", v, "e_dis must be") for v in (0.0, -1.0, 11.0, "1", True, float("inf"))
+]
 
 
-@pytest.mark.parametrize("value", [0.0, -1.0, 11.0, "1", True, float("inf")])
-def test_bad_e_dis_raises_one_clear_error_in_both_envs(value):
-    for make in (
-        lambda: gym.make("MCAWaypoint-v0", e_dis=value),
-        lambda: MCAWaypointVectorEnv(num_envs=2, e_dis=value),
-    ):
-        with pytest.raises(ValueError, match="e_dis must be"):
-            make()
+@pytest.mark.parametrize("key, value, message", BAD_CURRICULUM)
+def test_bad_curriculum_values_raise_one_clear_error_in_both_envs(key, value, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make("MCAWaypoint-v0", **{key: value})
+    with pytest.raises(ValueError, match=message):
+        MCAWaypointVectorEnv(num_envs=2, **{key: value})
 
 
 def test_a_wider_e_dis_ends_final_legs_earlier_alike_in_both_envs():
