@@ -3,6 +3,7 @@ ends draw them alike, the analytic reference completes them, and bad values rais
 
 from __future__ import annotations
 
+import json
 import math
 
 import gymnasium as gym
@@ -200,7 +201,7 @@ def test_the_curriculum_reaches_the_training_env_only_and_only_mcawaypoint(key):
 
 
 @pytest.mark.usefixtures("one_torch_thread")
-def test_train_builds_its_training_env_with_the_curriculum_and_validates_on_the_task(tmp_path, monkeypatch):
+def test_train_builds_its_training_env_with_the_curriculum_and_validates_on_the_task(tmp_path, monkeypatch, capsys):
     from baselines.rl import train as rl_train
     from mca_gym.envs.waypoint import MCAWaypointEnv
 
@@ -222,3 +223,15 @@ def test_train_builds_its_training_env_with_the_curriculum_and_validates_on_the_
     assert rl_train.main(argv) == 0
     assert seen["native"] == [(0.5, 1.0)]  # the training env
     assert seen["pymunk"] and set(seen["pymunk"]) == {(0.0, None)}  # the validation env
+
+    # Shipped under its own name, beside (not over) the plain algorithm's files; the curriculum is recorded.
+    from baselines.rl import ship
+
+    run, dest = tmp_path / "MCAWaypoint-v0__ppo__s3", tmp_path / "checkpoints"
+    assert ship.main([str(run), "--dest", str(dest), "--name", "ppo-curriculum"]) == 0
+    (info,) = json.loads((dest / "MCAWaypoint-v0__ppo-curriculum.training.json").read_text())
+    assert info["method"] == "ppo-curriculum" and info["algorithm"] == "ppo"
+    assert info["hyperparameters"]["train_env_kwargs"] == {"final_leg_starts": 0.5, "e_dis": 1.0}
+    assert not (dest / "MCAWaypoint-v0__ppo.training.json").exists()
+    assert "--name ppo-curriculum" in capsys.readouterr().out
+    assert ship.main([str(run), "--dest", str(dest), "--name", "a/b"]) == 2

@@ -105,6 +105,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("runs", nargs="+", type=Path, help="finished run folders of one env and algorithm (one per seed)")
     p.add_argument("--which", choices=["best", "final"], default="best", help="best on validation (default) or the last model")
     p.add_argument("--dest", type=Path, default=DEFAULT_DEST, help="where shipped checkpoints go")
+    p.add_argument(
+        "--name", default=None,
+        help="the entry's method name (default: the runs' method, else their algorithm), e.g. ppo-curriculum for a "
+        "variant of the same algorithm; it names the training-details file and the evaluate command's --name",
+    )
     args = p.parse_args(argv)
     try:
         infos = [ship_run(run, args.dest, args.which) for run in args.runs]
@@ -116,6 +121,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: the runs mix env/algorithm pairs {sorted(methods)}; ship one method at a time", file=sys.stderr)
         return 2
     env_id, algo = methods.pop()
+    if args.name is not None:
+        if not args.name or any(c in args.name for c in "/\\ "):
+            print(f"error: --name must be a non-empty name without spaces or slashes, got {args.name!r}", file=sys.stderr)
+            return 2
+        algo = args.name
+        for info in infos:
+            info["method"] = algo
     info_path = args.dest / f"{env_id}__{algo}.training.json"
     info_path.write_text(json.dumps(infos, indent=2) + "\n", encoding="utf-8")
     policies = " ".join(f"--policy {shipped_spec(i, args.dest)}" for i in infos)
