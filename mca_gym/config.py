@@ -158,8 +158,6 @@ def waypoint_env_settings(
 ) -> WaypointEnvSettings:
     """Check the MCAWaypoint constructor arguments; ValueError naming the field otherwise."""
     from mca_gym.scenarios.curriculum import check_final_leg_starts
-    from mca_gym.scenarios.schema import E_DIS_RANGE
-    from mca_gym.validation import check_number
     from mca_gym.scenarios.generator import DIFFICULTIES, SUITES  # here: the generator imports the vehicle, not config
     from mca_gym.validation import check_env_numbers
     from mca_gym.simulator.vehicle import VehicleParams
@@ -178,5 +176,13 @@ def waypoint_env_settings(
         safety_margin=float(margin),
         n_substeps=int(substeps),
         final_leg_starts=check_final_leg_starts(final_leg_starts),
-        e_dis=None if e_dis is None else check_number(e_dis, "e_dis", *E_DIS_RANGE, low_open=True),
+        e_dis=check_e_dis(e_dis),
     )
+
+
+def check_e_dis(e_dis: Any) -> float | None:
+    """The envs' ``e_dis`` setting: None (each layout's own) or a number of m in (0, 10]; ValueError naming it."""
+    from mca_gym.scenarios.schema import E_DIS_RANGE
+    from mca_gym.validation import check_number
+
+    return None if e_dis is None else check_number(e_dis, "e_dis", *E_DIS_RANGE, low_open=True)

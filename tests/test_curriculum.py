@@ -171,6 +171,30 @@ def test_a_wider_e_dis_ends_final_legs_earlier_alike_in_both_envs():
 
 
 # ---------------------------------------------------------------- training
+def tiny_native_run(out, steps: int, *hyperparams: str) -> list[str]:
+    """Arguments of a tiny PPO run on the native env (2 copies, rollouts of 128 steps), one evaluation at the end."""
+    return [
+        "--env", "MCAWaypoint-v0", "--algo", "ppo", "--seed", "3", "--timesteps", str(steps), "--n-envs", "2",
+        "--vec", "native", "--out", str(out), "--eval-freq", str(steps), "--n-eval-episodes", "1", "--verbose", "0",
+        "--no-progress-bar", "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]",
+        *hyperparams,
+    ]  # fmt: skip
+
+
+def spy_on_construction(monkeypatch, read) -> dict[str, list]:
+    """``read(env)`` of every MCAWaypoint env built from now on, by front end ("native", "pymunk")."""
+    from mca_gym.envs.waypoint import MCAWaypointEnv
+
+    seen: dict[str, list] = {"native": [], "pymunk": []}
+    for name, cls in (("native", MCAWaypointVectorEnv), ("pymunk", MCAWaypointEnv)):
+        def spy(self, *args, _init=cls.__init__, _name=name, **kwargs):
+            _init(self, *args, **kwargs)
+            seen[_name].append(read(self))
+
+        monkeypatch.setattr(cls, "__init__", spy)
+    return seen
+
+
 @pytest.mark.parametrize(
     "value, message",
     [
@@ -203,24 +227,9 @@ def test_the_curriculum_reaches_the_training_env_only_and_only_mcawaypoint(key):
 @pytest.mark.usefixtures("one_torch_thread")
 def test_train_builds_its_training_env_with_the_curriculum_and_validates_on_the_task(tmp_path, monkeypatch, capsys):
     from baselines.rl import train as rl_train
-    from mca_gym.envs.waypoint import MCAWaypointEnv
 
-    seen: dict[str, list[tuple]] = {"native": [], "pymunk": []}
-    for name, cls in (("native", MCAWaypointVectorEnv), ("pymunk", MCAWaypointEnv)):
-        original = cls.__init__
-
-        def spy(self, *args, _original=original, _name=name, **kwargs):
-            _original(self, *args, **kwargs)
-            seen[_name].append((self.final_leg_starts, self.e_dis))
-
-        monkeypatch.setattr(cls, "__init__", spy)
-    argv = [
-        "--env", "MCAWaypoint-v0", "--algo", "ppo", "--seed", "3", "--timesteps", "128", "--n-envs", "2",
-        "--vec", "native", "--out", str(tmp_path), "--eval-freq", "128", "--n-eval-episodes", "1", "--verbose", "0",
-        "--no-progress-bar", "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1", "policy_kwargs.net_arch=[16]",
-        "train_env_kwargs={final_leg_starts: 0.5, e_dis: 1.0}",
-    ]  # fmt: skip
-    assert rl_train.main(argv) == 0
+    seen = spy_on_construction(monkeypatch, lambda env: (env.final_leg_starts, env.e_dis))
+    assert rl_train.main(tiny_native_run(tmp_path, 128, "train_env_kwargs={final_leg_starts: 0.5, e_dis: 1.0}")) == 0
     assert seen["native"] == [(0.5, 1.0)]  # the training env
     assert seen["pymunk"] and set(seen["pymunk"]) == {(0.0, None)}  # the validation env
 
@@ -235,3 +244,69 @@ def test_train_builds_its_training_env_with_the_curriculum_and_validates_on_the_
     assert not (dest / "MCAWaypoint-v0__ppo.training.json").exists()
     assert "--name ppo-curriculum" in capsys.readouterr().out
     assert ship.main([str(run), "--dest", str(dest), "--name", "a/b"]) == 2
+
+
+# ------------------------------------------------------------- E_dis schedule
+def test_e_dis_schedule_by_hand():
+    from baselines.rl.curriculum import EDisSchedule
+
+    s = EDisSchedule.from_mapping({"start": 1.0, "end": 0.4, "until": 0.5})
+    assert [s.value(p) for p in (0.0, 0.25, 0.5, 0.9, 1.0)] == pytest.approx([1.0, 0.7, 0.4, 0.4, 0.4])
+    assert EDisSchedule.from_mapping({"start": 2.0, "end": 1.0}).value(0.5) == pytest.approx(1.5)  # until 1 by default
+
+
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        ({"e_dis_schedule": {"start": 1.0}}, "e_dis_schedule must be a mapping"),
+        ({"e_dis_schedule": {"start": 1.0, "end": 0.5, "over": 1}}, "e_dis_schedule must be a mapping"),
+        ({"e_dis_schedule": {"start": 0.0, "end": 0.5}}, r"e_dis_schedule.start must be in \(0, 10\]"),
+        ({"e_dis_schedule": {"start": 1.0, "end": 0.5, "until": 0.0}}, r"e_dis_schedule.until must be in \(0, 1\]"),
+        ({"e_dis_schedule": {"start": 1.0, "end": 0.5}, "train_env_kwargs": {"e_dis": 1.0}}, "not both"),
+    ],
+)
+def test_bad_e_dis_schedules_name_the_key(params, message):
+    from baselines.rl import config as cfg
+
+    with pytest.raises(cfg.ConfigError, match=message):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", **params}, "test")
+
+
+def test_set_e_dis_applies_from_the_next_reset_in_both_envs_and_a_bad_value_changes_nothing():
+    single = gym.make("MCAWaypoint-v0", observation_format="flat")
+    native = MCAWaypointVectorEnv(num_envs=2)
+    for env, e_dis_now in ((single, lambda: single.unwrapped.task.e_dis), (native, lambda: set(native.state.e_dis))):
+        env.reset(seed=0)
+        env.unwrapped.set_e_dis(1.5)
+        assert e_dis_now() in (0.5, {0.5})  # the running episodes keep theirs
+        env.reset(seed=1)
+        assert e_dis_now() in (1.5, {1.5})
+        with pytest.raises(ValueError, match="e_dis must be"):
+            env.unwrapped.set_e_dis(-2.0)
+        assert env.unwrapped.e_dis == 1.5
+        env.unwrapped.set_e_dis(None)
+        env.reset(seed=2)
+        assert e_dis_now() in (0.5, {0.5})
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_train_lowers_the_training_envs_e_dis_on_schedule_and_validates_at_the_tasks(tmp_path, monkeypatch):
+    from baselines.rl import train as rl_train
+
+    set_values: list[float] = []
+    original = MCAWaypointVectorEnv.set_e_dis
+    monkeypatch.setattr(MCAWaypointVectorEnv, "set_e_dis", lambda self, v: (set_values.append(v), original(self, v))[1])
+    built = spy_on_construction(monkeypatch, lambda env: env.e_dis)
+    assert rl_train.main(tiny_native_run(tmp_path, 256, "e_dis_schedule={start: 2.0, end: 1.0}")) == 0
+    assert set_values == pytest.approx([2.0, 1.5])  # rollouts of 128 steps start at 0 and 128 of 256
+    assert built["native"] == [2.0]  # the first episodes already play the schedule's start
+    assert set(built["pymunk"]) == {None}  # validation: the layouts' own 0.5 m
+
+
+def test_a_study_refuses_an_e_dis_schedule():
+    from baselines.rl import config as cfg
+    from baselines.rl.tune import build_trial
+
+    params = {"policy": "MlpPolicy", "n_envs": 1, "e_dis_schedule": {"start": 1.0, "end": 0.5}}
+    with pytest.raises(cfg.ConfigError, match="e_dis_schedule is not supported in a study"):
+        build_trial("ppo", "MCAWaypoint-v0", params, 0, 1, "native")

@@ -143,6 +143,7 @@ META_KEYS = {
     "approach_shaping": "potential-based shaping of the final approach for training: {weight: W, scale: SIGMA_M} (baselines/rl/shaping.py)",
     "final_leg_progress": "training reward's progress on the last leg: distance (the env's) or best (decrease of the best distance so far; baselines/rl/shaping.py)",
     "train_env_kwargs": "keyword arguments of the training env only, over env_kwargs: the curriculum's final_leg_starts (probability of a final-leg start) and e_dis (m); validation plays the task itself",
+    "e_dis_schedule": "training accuracy curriculum: {start: M, end: M, until: FRACTION}, the training env's E_dis lowered linearly over the run (baselines/rl/curriculum.py)",
     "residual": "residual RL: learn a correction of at most {bound: B} added to the analytic reference's action (baselines/rl/residual.py)",
 }
 """Keys of the YAML that the script uses itself (not passed to the algorithm)."""
@@ -288,50 +289,47 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
     for key, why in ENV_KWARGS_SET_BY_SCRIPT.items():
         if key in env_kwargs:
             raise ConfigError(f"{source}: env_kwargs.{key} may not be set: {why}")
-    if params.get("approach_shaping") is not None:
-        from baselines.rl.shaping import ApproachShapingConfig
+    from baselines.rl.curriculum import EDisSchedule
+    from baselines.rl.residual import ResidualConfig
+    from baselines.rl.shaping import ApproachShapingConfig, check_final_leg_progress
+    from mca_gym.config import waypoint_env_settings
 
-        try:
-            ApproachShapingConfig.from_mapping(params["approach_shaping"])
-        except ValueError as exc:
-            raise ConfigError(f"{source}: {exc}") from exc
-    if "final_leg_progress" in params:
-        from baselines.rl.shaping import check_final_leg_progress
-
-        try:
-            check_final_leg_progress(params["final_leg_progress"])
-        except ValueError as exc:
-            raise ConfigError(f"{source}: {exc}") from exc
     train_kwargs = params.get("train_env_kwargs") or {}
     if not isinstance(train_kwargs, dict) or set(train_kwargs) - set(TRAIN_ENV_KWARGS):
         raise ConfigError(f"{source}: train_env_kwargs must be a mapping with keys among {list(TRAIN_ENV_KWARGS)}, got {train_kwargs!r}")
-    if train_kwargs:
-        from mca_gym.config import waypoint_env_settings
-
-        try:
-            waypoint_env_settings("cluttered", "train", None, None, None, 0.5, 2, **train_kwargs)
-        except ValueError as exc:
-            raise ConfigError(f"{source}: train_env_kwargs.{exc}") from exc
-    if params.get("residual") is not None:
-        from baselines.rl.residual import ResidualConfig
-
-        try:
-            ResidualConfig.from_mapping(params["residual"])
-        except ValueError as exc:
-            raise ConfigError(f"{source}: {exc}") from exc
+    checks = {  # script key -> (check raising ValueError, prefix of its message)
+        "approach_shaping": (ApproachShapingConfig.from_mapping, ""),
+        "final_leg_progress": (check_final_leg_progress, ""),
+        "train_env_kwargs": (lambda kw: waypoint_env_settings("cluttered", "train", None, None, None, 0.5, 2, **kw), "train_env_kwargs."),
+        "e_dis_schedule": (EDisSchedule.from_mapping, ""),
+        "residual": (ResidualConfig.from_mapping, ""),
+    }
+    for key, (check, prefix) in checks.items():
+        if key in params and (params[key] is not None or key == "final_leg_progress"):  # the others may be null
+            try:
+                check(params[key])
+            except ValueError as exc:
+                raise ConfigError(f"{source}: {prefix}{exc}") from exc
+    if params.get("e_dis_schedule") is not None and "e_dis" in train_kwargs:
+        raise ConfigError(f"{source}: set either e_dis_schedule or train_env_kwargs.e_dis, not both")
     for key in ("n_timesteps", "n_envs"):
         if key in params and (isinstance(params[key], bool) or not isinstance(params[key], (int, float)) or params[key] < 1):
             raise ConfigError(f"{source}: {key} must be a positive integer, got {params[key]!r}")
 
 
 def training_env_kwargs(params: Mapping[str, Any], env_id: str) -> dict[str, Any]:
-    """The training env's keyword arguments: ``env_kwargs`` with ``train_env_kwargs`` laid over them.
+    """The training env's keyword arguments: ``env_kwargs`` with ``train_env_kwargs`` laid over them
+    (and ``e_dis`` at the start of ``e_dis_schedule``).
 
-    The validation env takes ``env_kwargs`` alone. ConfigError when ``train_env_kwargs`` are set
-    for an env without that curriculum (anything but an MCAWaypoint id).
+    The validation env takes ``env_kwargs`` alone. ConfigError when the curriculum is set for an
+    env without it (anything but an MCAWaypoint id).
     """
     kwargs = dict(params.get("env_kwargs") or {})
     extra = dict(params.get("train_env_kwargs") or {})
+    if params.get("e_dis_schedule") is not None:  # the first rollout already plays the schedule's start
+        from baselines.rl.curriculum import EDisSchedule
+
+        extra["e_dis"] = EDisSchedule.from_mapping(params["e_dis_schedule"]).start
     if extra:
         from mca_gym.registration import WAYPOINT_VARIANTS
 

@@ -372,6 +372,10 @@ def train(args: TrainArgs) -> Path:
         verbose=args.verbose,
     )
     callbacks.append(checkpoint)
+    if params.get("e_dis_schedule") is not None:
+        from baselines.rl.curriculum import EDisSchedule, EDisScheduleCallback
+
+        callbacks.append(EDisScheduleCallback(EDisSchedule.from_mapping(params["e_dis_schedule"]), total))
     if eval_env is not None:
         # A formation's followers are several entries of one episode (the eval env holds one formation).
         entries = eval_env.num_envs if envs_mod.is_parallel_env(args.env) else 1

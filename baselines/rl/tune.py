@@ -138,6 +138,8 @@ def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eva
     norm = cfg.normalize_settings(params)
     gamma = float(params.get("gamma", 0.99))
     n_envs = int(params.get("n_envs", 1))
+    if params.get("e_dis_schedule") is not None:
+        raise cfg.ConfigError("tune: e_dis_schedule is not supported in a study (a trial's budget is not the run's); use train_env_kwargs.e_dis")
     venv = envs_mod.make_vec_env(env_id, n_envs, seed, envs_mod.TRAIN_SEED_SET, cfg.training_env_kwargs(params, env_id), vec_env)
     layouts = envs_mod.validation_layouts(n_eval_episodes)
     eval_env = envs_mod.make_vec_env(env_id, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)

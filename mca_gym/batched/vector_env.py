@@ -60,7 +60,7 @@ from mca_gym.batched.layout import LayoutArrays, LayoutCache, layout_arrays
 from mca_gym.batched.observe import observe
 from mca_gym.batched.reward import TERMS, reward_terms, weighted_sum
 from mca_gym.batched.state import BatchState, ObstacleGeometry
-from mca_gym.config import RewardWeights, SensorConfig, waypoint_env_settings
+from mca_gym.config import RewardWeights, SensorConfig, check_e_dis, waypoint_env_settings
 from mca_gym.disturbances import load_disturbances
 from mca_gym.envs.waypoint import CONTROL_PERIOD
 from mca_gym.scenarios.curriculum import final_leg_scenario
@@ -256,6 +256,10 @@ class MCAWaypointVectorEnv(VectorEnv):
                 layout = dataclasses.replace(layout, e_dis=self.e_dis)
             self.state.load(i, layout)
             self._any_moving = self._any_moving or bool(np.any(layout.obstacles[:, 5:7] != 0.0))
+
+    def set_e_dis(self, e_dis: float | None) -> None:
+        """Set Algorithm 1's E_dis (m; None: each layout's own) from the next reset on; ValueError as the constructor's."""
+        self.e_dis = check_e_dis(e_dis)
 
     # ------------------------------------------------------------------- step
     def step(self, actions):

@@ -64,7 +64,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mca_gym.config import RewardWeights, SensorConfig, from_mapping, waypoint_env_settings, waypoint_reward_terms
+from mca_gym.config import (
+    RewardWeights,
+    SensorConfig,
+    check_e_dis,
+    from_mapping,
+    waypoint_env_settings,
+    waypoint_reward_terms,
+)
 from mca_gym.disturbances import DisturbanceModel, Disturbances, load_disturbances
 from mca_gym.scenarios.curriculum import final_leg_scenario
 from mca_gym.scenarios.generator import SUITES, generate_scenario
@@ -176,6 +183,10 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def set_e_dis(self, e_dis: float | None) -> None:
+        """Set Algorithm 1's E_dis (m; None: each layout's own) from the next reset on; ValueError as the constructor's."""
+        self.e_dis = check_e_dis(e_dis)
 
     def step(self, action):
         """Advance one control period T_s; returns (obs, reward, terminated, truncated, info)."""
