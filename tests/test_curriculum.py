@@ -242,6 +242,7 @@ def test_train_builds_its_training_env_with_the_curriculum_and_validates_on_the_
     assert info["method"] == "ppo-curriculum" and info["algorithm"] == "ppo"
     assert info["hyperparameters"]["train_env_kwargs"] == {"final_leg_starts": 0.5, "e_dis": 1.0}
     assert not (dest / "MCAWaypoint-v0__ppo.training.json").exists()
+    assert json.loads((dest / run.name / "training.json").read_text())["method"] == "ppo-curriculum"  # its curves' label
     assert "--name ppo-curriculum" in capsys.readouterr().out
     assert ship.main([str(run), "--dest", str(dest), "--name", "a/b"]) == 2
 

@@ -42,8 +42,11 @@ def _read(path: Path) -> dict[str, Any]:
         return json.load(f)
 
 
-def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
+def ship_run(run_dir: Path, dest: Path, which: str = "best", method: str | None = None) -> dict[str, Any]:
     """Copy one run's chosen model and statistics to ``dest/<run name>/``; returns its training details.
+
+    ``method`` names the entry in both records (the shipped ``training.json`` and the details)
+    when the run's own method (or algorithm) is not its name, e.g. ``ppo-curriculum``.
 
     Raises:
         FileNotFoundError: the run has no training.json or no such model.
@@ -66,6 +69,8 @@ def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
     if (run_dir / CURVES).is_file():
         shutil.copyfile(run_dir / CURVES, out / CURVES)
     shipped = {k: record[k] for k in KEEP_FIELDS if k in record}
+    if method is not None:
+        shipped["method"] = method
     shipped["shipped_checkpoint"] = selected
     (out / "training.json").write_text(json.dumps(shipped, indent=2) + "\n", encoding="utf-8")
     info = {
@@ -83,6 +88,8 @@ def ship_run(run_dir: Path, dest: Path, which: str = "best") -> dict[str, Any]:
     }
     if "method" in record:  # imitation: what it imitated, at what cost, where
         info.update({k: record.get(k) for k in ("method", "expert", "expert_queries", "env_steps", "rounds", "hardware")})
+    if method is not None:
+        info["method"] = method
     if record.get("warm_start"):  # a fine-tuning: where it started and what that cost
         info["warm_start"] = record["warm_start"]
     return info
@@ -111,8 +118,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "variant of the same algorithm; it names the training-details file and the evaluate command's --name",
     )
     args = p.parse_args(argv)
+    if args.name is not None and (not args.name or any(c in args.name for c in "/\\ ")):
+        print(f"error: --name must be a non-empty name without spaces or slashes, got {args.name!r}", file=sys.stderr)
+        return 2
     try:
-        infos = [ship_run(run, args.dest, args.which) for run in args.runs]
+        infos = [ship_run(run, args.dest, args.which, args.name) for run in args.runs]
     except (OSError, ValueError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -121,13 +131,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: the runs mix env/algorithm pairs {sorted(methods)}; ship one method at a time", file=sys.stderr)
         return 2
     env_id, algo = methods.pop()
-    if args.name is not None:
-        if not args.name or any(c in args.name for c in "/\\ "):
-            print(f"error: --name must be a non-empty name without spaces or slashes, got {args.name!r}", file=sys.stderr)
-            return 2
-        algo = args.name
-        for info in infos:
-            info["method"] = algo
     info_path = args.dest / f"{env_id}__{algo}.training.json"
     info_path.write_text(json.dumps(infos, indent=2) + "\n", encoding="utf-8")
     policies = " ".join(f"--policy {shipped_spec(i, args.dest)}" for i in infos)
