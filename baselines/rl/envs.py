@@ -369,7 +369,7 @@ class SuperSuitAdapter(VecEnvWrapper):
     - ``get_attr``: the wrapper asks the Gymnasium ``ConcatVecEnv``, which has none; here entry
       i's attribute is read from its formation's parallel env (in-process copies).
 
-    Both go to the Gymnasium vector env the SuperSuit wrapper holds (``self.venv.venv``).
+    Each goes to the Gymnasium vector env the SuperSuit wrapper holds (``self.venv.venv``).
     """
 
     def __init__(self, venv) -> None:
