@@ -76,7 +76,7 @@ class TrainArgs:
     eval_freq: int = 25_000
     """Environment steps (all copies) between evaluations on the validation seeds; 0 disables evaluation."""
     n_eval_episodes: int = 10
-    """Episodes per evaluation: the first N layouts of the validation suite, the same ones every time."""
+    """Episodes per evaluation: the first N layouts of the validation suite, the same ones every time (formations on formation_v0, all followers in each)."""
     checkpoint_freq: int = 100_000
     """Environment steps (all copies) between checkpoints (model, VecNormalize statistics, replay buffer, state file)."""
     save_replay_buffer: bool = True
