@@ -63,7 +63,7 @@ from mca_gym.batched.state import BatchState, ObstacleGeometry
 from mca_gym.config import RewardWeights, SensorConfig, check_e_dis, waypoint_env_settings
 from mca_gym.disturbances import load_disturbances
 from mca_gym.envs.waypoint import CONTROL_PERIOD
-from mca_gym.scenarios.curriculum import final_leg_scenario
+from mca_gym.scenarios.curriculum import draw_final_leg_blend, final_leg_scenario
 from mca_gym.scenarios.generator import SUITES, generate_scenario
 from mca_gym.tasks.observation import ObservationLayout
 from mca_gym.scenarios.schema import ScenarioSpec, load_scenario
@@ -240,12 +240,13 @@ class MCAWaypointVectorEnv(VectorEnv):
 
     def _layout(self, i: int, layout_seed: int | None) -> LayoutArrays:
         """The arrays episode ``i`` starts from: the layout, or with probability ``final_leg_starts`` its final leg."""
-        if self.final_leg_starts and self._rngs[i].random() < self.final_leg_starts:
+        blend = draw_final_leg_blend(self._rngs[i], self.final_leg_starts)
+        if blend is not None:
             scenario = (
                 self._fixed_scenario if layout_seed is None
                 else generate_scenario(layout_seed, self.difficulty, self.vehicle_params)
             )
-            return layout_arrays(final_leg_scenario(scenario, float(self._rngs[i].random())), CONTROL_PERIOD)
+            return layout_arrays(final_leg_scenario(scenario, blend), CONTROL_PERIOD)
         return self._fixed if layout_seed is None else self._cache.get(layout_seed)
 
     def _load(self, rows: np.ndarray, layout_seeds: np.ndarray | None) -> None:

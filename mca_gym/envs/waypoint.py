@@ -73,7 +73,7 @@ from mca_gym.config import (
     waypoint_reward_terms,
 )
 from mca_gym.disturbances import DisturbanceModel, Disturbances, load_disturbances
-from mca_gym.scenarios.curriculum import final_leg_scenario
+from mca_gym.scenarios.curriculum import draw_final_leg_blend, final_leg_scenario
 from mca_gym.scenarios.generator import SUITES, generate_scenario
 from mca_gym.tasks.observation import ObservationLayout, fill_waypoint_observation
 from mca_gym.envs.rendering import RenderConfig, RenderingMixin
@@ -164,8 +164,9 @@ class MCAWaypointEnv(RenderingMixin, gym.Env):
             suite = SUITES[self.seed_set]
             layout_seed = suite[int(self.np_random.integers(len(suite)))]
             scenario = generate_scenario(layout_seed, self.difficulty, self.vehicle_params)
-        if self.final_leg_starts and self.np_random.random() < self.final_leg_starts:
-            scenario = final_leg_scenario(scenario, float(self.np_random.random()))
+        blend = draw_final_leg_blend(self.np_random, self.final_leg_starts)
+        if blend is not None:
+            scenario = final_leg_scenario(scenario, blend)
         if self.e_dis is not None:
             scenario = dataclasses.replace(scenario, e_dis=self.e_dis)
         self.scenario = scenario

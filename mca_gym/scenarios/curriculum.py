@@ -21,6 +21,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
+
 from mca_gym.scenarios.generator import AVERAGE_SPEED_FOR_LIMIT
 from mca_gym.scenarios.schema import Scenario
 from mca_gym.simulator.geometry import wrap_angle
@@ -55,6 +57,17 @@ def final_leg_scenario(scenario: Scenario, blend: float) -> Scenario:
         time_limit=round(leg / AVERAGE_SPEED_FOR_LIMIT + 20.0, 1),
         name=scenario.name + FINAL_LEG_SUFFIX,
     )
+
+
+def draw_final_leg_blend(rng: np.random.Generator, final_leg_starts: float) -> float | None:
+    """The heading blend of a final-leg start, or None for a whole layout, drawn from ``rng``.
+
+    Both MCAWaypoint front ends draw through here, after the layout and from the episode's own
+    generator, so that they start the same episodes on the final leg. Nothing is drawn at p = 0.
+    """
+    if final_leg_starts and rng.random() < final_leg_starts:
+        return float(rng.random())
+    return None
 
 
 def check_final_leg_starts(value: object) -> float:
