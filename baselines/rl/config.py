@@ -132,6 +132,8 @@ ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
 """Names allowed for ``policy_kwargs.activation_fn``."""
 OPTIMIZERS = ("adam", "adamw", "rmsprop")
 """Names allowed for ``policy_kwargs.optimizer_class``."""
+FEATURES_EXTRACTORS = ("waypoint_geometry",)
+"""Names allowed for ``policy_kwargs.features_extractor_class`` (see :mod:`baselines.rl.features`)."""
 ACTION_NOISES = ("normal", "ornstein_uhlenbeck")
 """Types allowed for ``action_noise: {type: ..., sigma: ...}`` (SAC, TD3)."""
 
@@ -224,6 +226,32 @@ def apply_overrides(params: Mapping[str, Any], overrides: list[str]) -> dict[str
     return out
 
 
+def _check_features_extractor(pk: Mapping[str, Any], norm: Any, source: str) -> None:
+    """ConfigError unless ``policy_kwargs.features_extractor_class`` (if set) is a known name whose
+    kwargs construct, and observation normalization is off (the extractor scales the raw observation)."""
+    if "features_extractor_class" not in pk:
+        if "features_extractor_kwargs" in pk:
+            raise ConfigError(f"{source}: policy_kwargs.features_extractor_kwargs needs policy_kwargs.features_extractor_class")
+        return
+    name = pk["features_extractor_class"]
+    if name not in FEATURES_EXTRACTORS:
+        raise ConfigError(f"{source}: policy_kwargs.features_extractor_class must be one of {list(FEATURES_EXTRACTORS)}, got {name!r}")
+    fkw = pk.get("features_extractor_kwargs") or {}
+    if not isinstance(fkw, dict):
+        raise ConfigError(f"{source}: policy_kwargs.features_extractor_kwargs must be a mapping, got {fkw!r}")
+    from baselines.rl.features import WaypointGeometryExtractor
+
+    allowed = set(inspect.signature(WaypointGeometryExtractor.__init__).parameters) - {"self", "observation_space"}
+    if set(fkw) - allowed:
+        raise ConfigError(f"{source}: unknown policy_kwargs.features_extractor_kwargs key(s) {sorted(set(fkw) - allowed)}; allowed: {sorted(allowed)}")
+    norm_obs = norm is True or (isinstance(norm, dict) and norm.get("norm_obs", True))
+    if norm_obs:
+        raise ConfigError(
+            f"{source}: policy_kwargs.features_extractor_class {name!r} scales the raw observation; "
+            "set normalize: {norm_obs: false} (rewards may still be normalized)"
+        )
+
+
 def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None, overrides: list[str] | None = None) -> dict[str, Any]:
     """The hyperparameters of ``algo`` on ``env_id``: ``default:`` < the env's block < overrides, validated."""
     algo_class(algo)  # clear error for an unknown algorithm
@@ -269,9 +297,9 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
         raise ConfigError(f"{source}: policy_kwargs.activation_fn must be one of {list(ACTIVATIONS)}, got {pk['activation_fn']!r}")
     if "optimizer_class" in pk and pk["optimizer_class"] not in OPTIMIZERS:
         raise ConfigError(f"{source}: policy_kwargs.optimizer_class must be one of {list(OPTIMIZERS)}, got {pk['optimizer_class']!r}")
-    for key in ("features_extractor_class", "net_arch_class"):
-        if key in pk:
-            raise ConfigError(f"{source}: policy_kwargs.{key} is not supported (classes cannot be named in the YAML)")
+    if "net_arch_class" in pk:
+        raise ConfigError(f"{source}: policy_kwargs.net_arch_class is not supported (classes cannot be named in the YAML)")
+    _check_features_extractor(pk, params.get("normalize", False), source)
     if "action_noise" in params and params["action_noise"] is not None:
         noise = params["action_noise"]
         if not isinstance(noise, dict) or noise.get("type") not in ACTION_NOISES or set(noise) - {"type", "sigma"}:
@@ -371,6 +399,10 @@ def algo_kwargs(params: Mapping[str, Any], action_space) -> dict[str, Any]:
             pk["activation_fn"] = _activations()[pk["activation_fn"]]
         if "optimizer_class" in pk:
             pk["optimizer_class"] = _optimizers()[pk["optimizer_class"]]
+        if "features_extractor_class" in pk:
+            from baselines.rl.features import FEATURES_EXTRACTORS as classes
+
+            pk["features_extractor_class"] = classes[pk["features_extractor_class"]]
     noise = kwargs.get("action_noise")
     if noise is not None:
         n = int(np.prod(action_space.shape))

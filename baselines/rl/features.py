@@ -1,0 +1,119 @@
+"""A features extractor for MCAWaypoint's flat observation: fixed unit scales plus the waypoints' bearing.
+
+PPO's learners on MCAWaypoint-v0 miss the final waypoint by aim: traced on validation, they hold
+its bearing 7-8 degrees off instead of nulling it, 1.2 m off at 10 m, and then circle it on full
+lock (``baselines/rl/README.md``). The flat observation gives the waypoint's ego-frame x, y; the
+MCA's attraction law (eq. 8-13) steers on the bearing atan2(y, x). A network can learn that angle
+from x and y, but with VecNormalize's running statistics in front it sees shifted, rescaled x and
+y, and the angle is a ratio of two of them.
+
+:class:`WaypointGeometryExtractor` is a parameter-free first layer of the SB3 policy. From the raw
+flat observation (the same one every policy gets: no privileged input) it outputs
+
+* every field divided by a fixed unit (lengths by ``length_scale``, speeds by v_max, the steering
+  angle by gamma_max, lidar ranges by the sensor's range), clipped to +-``clip``;
+* for the current and the next waypoint: cos and sin of the bearing alpha = atan2(y, x),
+  alpha / pi and log(1 + d), with d = sqrt(x^2 + y^2) in m.
+
+It replaces observation normalization, so it must be used with ``normalize: {norm_obs: false}``
+(``baselines.rl.config`` refuses the pair otherwise). It is pickled with the model by reference,
+so a checkpoint loads with ``sb3:PPO:PATH`` wherever ``baselines`` is installed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+from mca_gym.config import SensorConfig
+from mca_gym.tasks.observation import ObservationLayout
+
+GEOMETRY_COLUMNS = ("cos_bearing", "sin_bearing", "bearing_over_pi", "log1p_distance")
+"""The features appended for each of the two waypoints, in order."""
+
+_HEAD = 2 + 5 + 5 + 1
+"""Length of ego, waypoint, next_waypoint and is_final, the fields before the sensor-sized ones."""
+
+
+def layout_of(space: spaces.Space, n_obstacles: int) -> ObservationLayout:
+    """The :class:`ObservationLayout` of a flat MCAWaypoint observation space with ``n_obstacles`` rows.
+
+    v_max and gamma_max are read from the ego bounds, the lidar's range from the last bound, and
+    the number of rays from the size. ValueError (naming the field) when the space is not such a layout.
+    """
+    if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+        raise ValueError(f"observation_space must be a flat Box of an MCAWaypoint env, got {space!r}")
+    if int(n_obstacles) != n_obstacles or n_obstacles < 0:
+        raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
+    n_rays = space.shape[0] - _HEAD - 9 * int(n_obstacles)
+    if n_rays < 1:
+        raise ValueError(f"n_obstacles={n_obstacles} leaves {n_rays} lidar rays in an observation of size {space.shape[0]}")
+    layout = ObservationLayout(
+        n_rays=n_rays, n_obstacles=int(n_obstacles), v_max=float(space.high[0]), gamma_max=float(space.high[1]),
+        max_range=float(space.high[-1]),
+    )
+    flat = layout.flat_space()
+    if not (np.array_equal(flat.low, space.low) and np.array_equal(flat.high, space.high)):
+        raise ValueError(
+            f"observation_space is not MCAWaypoint's flat layout with n_obstacles={n_obstacles} and {n_rays} lidar rays"
+        )
+    return layout
+
+
+def unit_scales(layout: ObservationLayout, length_scale: float) -> np.ndarray:
+    """The fixed unit of each flat column: the divisor that brings it to order one."""
+    v, g, r, length = layout.v_max, layout.gamma_max, layout.max_range, float(length_scale)
+    per_field = {
+        "ego": [v, g],
+        "waypoint": [length, length, 1.0, 1.0, v],
+        "next_waypoint": [length, length, 1.0, 1.0, v],
+        "is_final": [1.0],
+        "obstacles": [length, length, 1.0, 1.0, length, length, v, v] * layout.n_obstacles,
+        "obstacle_mask": [1.0] * layout.n_obstacles,
+        "lidar": [r] * layout.n_rays,
+    }
+    return np.concatenate([np.asarray(per_field[name], dtype=np.float32) for name, _, _, _ in layout.fields()])
+
+
+def waypoint_geometry(xy: torch.Tensor) -> torch.Tensor:
+    """cos, sin of the bearing alpha = atan2(y, x), alpha / pi and log(1 + d) of ego-frame points (..., 2)."""
+    x, y = xy[..., 0], xy[..., 1]
+    alpha = torch.atan2(y, x)
+    d = torch.sqrt(x * x + y * y)
+    return torch.stack((torch.cos(alpha), torch.sin(alpha), alpha / math.pi, torch.log1p(d)), dim=-1)
+
+
+class WaypointGeometryExtractor(BaseFeaturesExtractor):
+    """Fixed-scale flat observation plus both waypoints' bearing and log distance (see the module docstring)."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        n_obstacles: int = SensorConfig().n_obstacles,
+        length_scale: float = 10.0,
+        clip: float = 5.0,
+    ) -> None:
+        """Args: the env's flat observation space; its number of obstacle rows; the length unit in m (> 0);
+        the bound of the scaled columns (> 0)."""
+        layout = layout_of(observation_space, n_obstacles)
+        for name, value in (("length_scale", length_scale), ("clip", clip)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        super().__init__(observation_space, features_dim=layout.size + 2 * len(GEOMETRY_COLUMNS))
+        self.clip = float(clip)
+        self.register_buffer("inv_scale", torch.as_tensor(1.0 / unit_scales(layout, length_scale)), persistent=False)
+        self._xy = [layout.slices[name].start for name in ("waypoint", "next_waypoint")]
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        """(batch, size) raw observations -> (batch, size + 8) features."""
+        scaled = torch.clamp(observations * self.inv_scale, -self.clip, self.clip)
+        geometry = [waypoint_geometry(observations[:, i : i + 2]) for i in self._xy]
+        return torch.cat([scaled, *geometry], dim=-1)
+
+
+FEATURES_EXTRACTORS = {"waypoint_geometry": WaypointGeometryExtractor}
+"""Names allowed for ``policy_kwargs.features_extractor_class`` in the hyperparameter YAML."""
