@@ -149,3 +149,10 @@ def test_the_shipped_ppo_bearing_runs_were_trained_with_the_yaml_file():
         recorded = {k: v for k, v in record["hyperparameters"].items() if k != "n_timesteps"}
         assert recorded == {k: v for k, v in params.items() if k != "n_timesteps"}, path
         assert record["total_timesteps"] == params["n_timesteps"] == 2000000  # the budget asked for
+
+
+def test_the_config_names_the_extractors_that_exist():
+    from baselines.rl import config as cfg
+    from baselines.rl.features import FEATURES_EXTRACTORS
+
+    assert cfg.FEATURES_EXTRACTORS == tuple(FEATURES_EXTRACTORS)  # config keeps the names without importing torch

@@ -227,8 +227,9 @@ def apply_overrides(params: Mapping[str, Any], overrides: list[str]) -> dict[str
 
 
 def _check_features_extractor(pk: Mapping[str, Any], norm: Any, source: str) -> None:
-    """ConfigError unless ``policy_kwargs.features_extractor_class`` (if set) is a known name whose
-    kwargs construct, and observation normalization is off (the extractor scales the raw observation)."""
+    """ConfigError unless ``policy_kwargs.features_extractor_class`` (if set) is a known name, its
+    kwargs are arguments of that class, and observation normalization is off (the extractor scales
+    the raw observation). Their values are checked when the policy is built (ValueError naming them)."""
     if "features_extractor_class" not in pk:
         if "features_extractor_kwargs" in pk:
             raise ConfigError(f"{source}: policy_kwargs.features_extractor_kwargs needs policy_kwargs.features_extractor_class")
@@ -239,9 +240,9 @@ def _check_features_extractor(pk: Mapping[str, Any], norm: Any, source: str) -> 
     fkw = pk.get("features_extractor_kwargs") or {}
     if not isinstance(fkw, dict):
         raise ConfigError(f"{source}: policy_kwargs.features_extractor_kwargs must be a mapping, got {fkw!r}")
-    from baselines.rl.features import WaypointGeometryExtractor
+    from baselines.rl.features import FEATURES_EXTRACTORS as classes
 
-    allowed = set(inspect.signature(WaypointGeometryExtractor.__init__).parameters) - {"self", "observation_space"}
+    allowed = set(inspect.signature(classes[name].__init__).parameters) - {"self", "observation_space"}
     if set(fkw) - allowed:
         raise ConfigError(f"{source}: unknown policy_kwargs.features_extractor_kwargs key(s) {sorted(set(fkw) - allowed)}; allowed: {sorted(allowed)}")
     norm_obs = norm is True or (isinstance(norm, dict) and norm.get("norm_obs", True))
