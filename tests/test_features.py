@@ -10,7 +10,8 @@ import pytest
 import torch
 
 import mca_gym  # noqa: F401
-from baselines.rl.features import WaypointGeometryExtractor, layout_of, unit_scales, waypoint_geometry
+from baselines.rl.features import WaypointGeometryExtractor, unit_scales, waypoint_geometry
+from mca_gym.tasks.observation import ObservationLayout
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +22,7 @@ def flat_env():
 
 
 def test_the_layout_is_read_back_from_the_flat_space(flat_env):
-    layout = layout_of(flat_env.observation_space, 5)
+    layout = ObservationLayout.from_flat_space(flat_env.observation_space, 5)
     assert layout == flat_env.unwrapped.observation_layout  # 36 rays, 5 obstacles, v_max 2, gamma_max 0.5, 10 m
     scales = unit_scales(layout, 10.0)
     assert scales.shape == (94,)

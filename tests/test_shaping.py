@@ -290,3 +290,75 @@ def test_training_with_best_progress_wraps_the_train_env_with_the_envs_weight(tm
     ]  # fmt: skip
     assert rl_train.main(argv) == 0
     assert seen == [1.5, 0.0]  # the training env at the env's weight; the evaluation env a no-op
+
+
+# ------------------------------------------------------------------------ clearance cost
+FLAT = gym.make("MCAWaypoint-v0", observation_format="flat")
+LIDAR = FLAT.unwrapped.observation_layout.slices["lidar"]
+
+
+def _lidar_obs(nearest: float) -> np.ndarray:
+    """A flat observation whose nearest lidar return is ``nearest`` m (the other rays at the 10 m range)."""
+    o = np.zeros(FLAT.observation_space.shape, dtype=np.float32)
+    o[LIDAR] = 10.0
+    o[LIDAR.start + 7] = nearest
+    return o
+
+
+def test_clearance_cost_hand_values() -> None:
+    from baselines.rl.shaping import ClearanceCostConfig, clearance_cost
+
+    c = ClearanceCostConfig(weight=0.5, margin=0.5)  # R_R = 1.2 m: the lidar sits at O_m
+    obs = np.stack([_lidar_obs(r) for r in (1.45, 2.0, 1.7, 1.2, 0.9)])
+    np.testing.assert_allclose(clearance_cost(obs, LIDAR, c), [0.25, 0.0, 0.0, 0.5, 0.5], atol=1e-6)
+
+
+def test_clearance_cost_wrapper_charges_the_state_each_step_reaches() -> None:
+    from baselines.rl.shaping import ClearanceCost, ClearanceCostConfig
+
+    class FlatScripted(ScriptedVecEnv):
+        def __init__(self, first, steps) -> None:
+            super().__init__(first, steps)
+            self.observation_space = FLAT.observation_space
+
+    far, near, contact = _lidar_obs(5.0), _lidar_obs(1.45), _lidar_obs(1.2)
+    steps = [(near, 0.2, False, {}), (far, -50.0, True, {"terminal_observation": contact}), (far, 0.1, False, {})]
+    venv = ClearanceCost(FlatScripted(far, steps), ClearanceCostConfig(weight=0.5, margin=0.5))
+    venv.reset()
+    got = [float(venv.step(np.zeros((1, 2)))[1][0]) for _ in steps]
+    np.testing.assert_allclose(got, [0.2 - 0.25, -50.0 - 0.5, 0.1], atol=1e-6)  # the collision's own state, not the reset's
+
+
+@pytest.mark.parametrize(
+    "value, field",
+    [
+        ({"weight": -1.0}, "clearance_cost.weight"), ({"margin": 0.0}, "clearance_cost.margin"),
+        ({"n_obstacles": 1.5}, "clearance_cost.n_obstacles"), ({"distance": 1.0}, "clearance_cost"),
+        ("wide", "clearance_cost must be a mapping"),
+    ],
+)  # fmt: skip
+def test_bad_clearance_cost_names_the_field(value, field) -> None:
+    from baselines.rl.shaping import ClearanceCostConfig
+
+    with pytest.raises(ValueError, match=field):
+        ClearanceCostConfig.from_mapping(value)
+    with pytest.raises(cfg.ConfigError, match=field):
+        cfg.validate_hyperparams("ppo", {"policy": "MlpPolicy", "clearance_cost": value}, "test")
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_training_with_a_clearance_cost_wraps_the_train_env_only(tmp_path, monkeypatch) -> None:
+    from baselines.rl import train as rl_train
+    from baselines.rl.shaping import ClearanceCost
+    from tests.test_curriculum import tiny_native_run
+
+    seen: list[tuple[float, float]] = []
+    original = ClearanceCost.__init__
+
+    def spy(self, venv, config):
+        seen.append((config.weight, config.margin))
+        original(self, venv, config)
+
+    monkeypatch.setattr(ClearanceCost, "__init__", spy)
+    assert rl_train.main(tiny_native_run(tmp_path, 128, "clearance_cost={weight: 0.3, margin: 0.8}")) == 0
+    assert seen == [(0.3, 0.8), (0.0, 0.8)]  # the training env; the evaluation env's copy at weight 0

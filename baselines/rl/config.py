@@ -143,6 +143,7 @@ META_KEYS = {
     "normalize": "VecNormalize: true/false or a dict of norm_obs, norm_reward, clip_obs, clip_reward, epsilon",
     "env_kwargs": "keyword arguments of the environment (e.g. reward_weights: {...})",
     "approach_shaping": "potential-based shaping of the final approach for training: {weight: W, scale: SIGMA_M} (baselines/rl/shaping.py)",
+    "clearance_cost": "training cost per step closer than a margin to the nearest lidar return: {weight: W, margin: M_M} (baselines/rl/shaping.py)",
     "final_leg_progress": "training reward's progress on the last leg: distance (the env's) or best (decrease of the best distance so far; baselines/rl/shaping.py)",
     "train_env_kwargs": "keyword arguments of the training env only, over env_kwargs: the curriculum's final_leg_starts (probability of a final-leg start) and e_dis (m); validation plays the task itself",
     "e_dis_schedule": "training accuracy curriculum: {start: M, end: M, until: FRACTION}, the training env's E_dis lowered linearly over the run (baselines/rl/curriculum.py)",
@@ -320,7 +321,7 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
             raise ConfigError(f"{source}: env_kwargs.{key} may not be set: {why}")
     from baselines.rl.curriculum import EDisSchedule
     from baselines.rl.residual import ResidualConfig
-    from baselines.rl.shaping import ApproachShapingConfig, check_final_leg_progress
+    from baselines.rl.shaping import ApproachShapingConfig, ClearanceCostConfig, check_final_leg_progress
     from mca_gym.config import waypoint_env_settings
 
     train_kwargs = params.get("train_env_kwargs") or {}
@@ -328,6 +329,7 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
         raise ConfigError(f"{source}: train_env_kwargs must be a mapping with keys among {list(TRAIN_ENV_KWARGS)}, got {train_kwargs!r}")
     checks = {  # script key -> (check raising ValueError, prefix of its message)
         "approach_shaping": (ApproachShapingConfig.from_mapping, ""),
+        "clearance_cost": (ClearanceCostConfig.from_mapping, ""),
         "final_leg_progress": (check_final_leg_progress, ""),
         "train_env_kwargs": (lambda kw: waypoint_env_settings("cluttered", "train", None, None, None, 0.5, 2, **kw), "train_env_kwargs."),
         "e_dis_schedule": (EDisSchedule.from_mapping, ""),

@@ -35,34 +35,6 @@ from mca_gym.tasks.observation import ObservationLayout
 GEOMETRY_COLUMNS = ("cos_bearing", "sin_bearing", "bearing_over_pi", "log1p_distance")
 """The features appended for each of the two waypoints, in order."""
 
-_HEAD = 2 + 5 + 5 + 1
-"""Length of ego, waypoint, next_waypoint and is_final, the fields before the sensor-sized ones."""
-
-
-def layout_of(space: spaces.Space, n_obstacles: int) -> ObservationLayout:
-    """The :class:`ObservationLayout` of a flat MCAWaypoint observation space with ``n_obstacles`` rows.
-
-    v_max and gamma_max are read from the ego bounds, the lidar's range from the last bound, and
-    the number of rays from the size. ValueError (naming the field) when the space is not such a layout.
-    """
-    if not isinstance(space, spaces.Box) or len(space.shape) != 1:
-        raise ValueError(f"observation_space must be a flat Box of an MCAWaypoint env, got {space!r}")
-    if int(n_obstacles) != n_obstacles or n_obstacles < 0:
-        raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
-    n_rays = space.shape[0] - _HEAD - 9 * int(n_obstacles)
-    if n_rays < 1:
-        raise ValueError(f"n_obstacles={n_obstacles} leaves {n_rays} lidar rays in an observation of size {space.shape[0]}")
-    layout = ObservationLayout(
-        n_rays=n_rays, n_obstacles=int(n_obstacles), v_max=float(space.high[0]), gamma_max=float(space.high[1]),
-        max_range=float(space.high[-1]),
-    )
-    flat = layout.flat_space()
-    if not (np.array_equal(flat.low, space.low) and np.array_equal(flat.high, space.high)):
-        raise ValueError(
-            f"observation_space is not MCAWaypoint's flat layout with n_obstacles={n_obstacles} and {n_rays} lidar rays"
-        )
-    return layout
-
 
 def unit_scales(layout: ObservationLayout, length_scale: float) -> np.ndarray:
     """The fixed unit of each flat column: the divisor that brings it to order one."""
@@ -99,7 +71,7 @@ class WaypointGeometryExtractor(BaseFeaturesExtractor):
     ) -> None:
         """Args: the env's flat observation space; its number of obstacle rows; the length unit in m (> 0);
         the bound of the scaled columns (> 0)."""
-        layout = layout_of(observation_space, n_obstacles)
+        layout = ObservationLayout.from_flat_space(observation_space, n_obstacles)
         for name, value in (("length_scale", length_scale), ("clip", clip)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")

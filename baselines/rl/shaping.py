@@ -35,7 +35,7 @@ training device only: evaluation envs and the leaderboard never see it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -206,6 +206,66 @@ class BestProgressOnFinalLeg(VecEnvWrapper):
         return obs, (np.asarray(rewards, dtype=np.float64) + correction).astype(np.float32), dones, infos
 
 
+# ------------------------------------------------------------------------ clearance cost
+@dataclass(frozen=True)
+class ClearanceCostConfig:
+    """Weight and margin of the clearance cost (:class:`ClearanceCost`)."""
+
+    weight: float = 0.5
+    """w_c, the cost per step at zero clearance (reward units)."""
+    margin: float = 0.5
+    """m, the clearance below which the cost applies, in m (the MCA keeps about 0.55 m on test)."""
+    radius: float = VehicleParams().radius
+    """R_R, radius of the vehicle's bounding circle around O_m, where the lidar sits, in m."""
+    n_obstacles: int = 5
+    """Obstacle rows of the observation (the sensor's default), to locate the lidar columns."""
+
+    def __post_init__(self) -> None:
+        check_number(self.weight, "clearance_cost.weight", 0.0, 1e3)
+        check_number(self.margin, "clearance_cost.margin", 0.0, 100.0, low_open=True)
+        check_number(self.radius, "clearance_cost.radius", 0.0, 100.0)
+        if isinstance(self.n_obstacles, bool) or not isinstance(self.n_obstacles, int) or self.n_obstacles < 0:
+            raise ValueError(f"clearance_cost.n_obstacles must be an integer >= 0, got {self.n_obstacles!r}")
+
+    @classmethod
+    def from_mapping(cls, value: Mapping[str, Any]) -> "ClearanceCostConfig":
+        """From the YAML's ``clearance_cost: {weight: W, margin: M, ...}``; unknown keys raise ValueError."""
+        keys = tuple(f.name for f in fields(cls))
+        if not isinstance(value, Mapping):
+            raise ValueError(f"clearance_cost must be a mapping of {', '.join(keys)}; got {value!r}")
+        check_keys(value, "clearance_cost", keys)
+        return cls(**dict(value))
+
+
+def clearance_cost(obs: np.ndarray, lidar: slice, config: ClearanceCostConfig) -> np.ndarray:
+    """w_c * clip(1 - (min lidar range - R_R) / m, 0, 1) of a batch of flat observations (n, size)."""
+    clearance = np.asarray(obs, dtype=np.float64)[:, lidar].min(axis=1) - config.radius
+    return config.weight * np.clip(1.0 - clearance / config.margin, 0.0, 1.0)
+
+
+class ClearanceCost(VecEnvWrapper):
+    """Subtracts :func:`clearance_cost` of the state each step reaches from its reward.
+
+    The task's reward pays nothing for clearance: a collision costs once, and a pass 0.1 m from an
+    ellipse costs nothing. This cost, for training only, charges each step that ends closer than
+    the margin to the nearest lidar return (ellipses, walls), linearly up to ``weight`` at contact.
+    It is not potential-based: it changes which policy is optimal, towards wider passes.
+    """
+
+    def __init__(self, venv: VecEnv, config: ClearanceCostConfig) -> None:
+        super().__init__(venv)
+        self.config = config
+        self.lidar = ObservationLayout.from_flat_space(venv.observation_space, config.n_obstacles).slices["lidar"]
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        cost = clearance_cost(last_observations(obs, dones, infos), self.lidar, self.config)
+        return obs, (np.asarray(rewards, dtype=np.float64) - cost).astype(np.float32), dones, infos
+
+
 def wrap_for_training(
     venv: VecEnv,
     eval_env: VecEnv | None,
@@ -213,14 +273,20 @@ def wrap_for_training(
     gamma: float,
     final_leg_progress: str = "distance",
     progress_weight: float = 1.0,
+    clearance: Mapping[str, Any] | None = None,
 ):
-    """(venv, eval_env) with the YAML's training-reward devices (defaults: both unchanged).
+    """(venv, eval_env) with the YAML's training-reward devices (defaults: all unchanged).
 
     ``spec`` is ``approach_shaping`` (None: no shaping); ``final_leg_progress`` ``"best"`` adds
-    :class:`BestProgressOnFinalLeg` with the env's progress weight. The training env gets them; the
-    evaluation env the same wrappers as no-ops (:data:`NO_SHAPING`, weight 0), so its rewards stay
-    the env's own.
+    :class:`BestProgressOnFinalLeg` with the env's progress weight; ``clearance`` is
+    ``clearance_cost`` (None: none). The training env gets them; the evaluation env the same
+    wrappers as no-ops (weight 0), so its rewards stay the env's own.
     """
+    if clearance is not None:
+        cc = ClearanceCostConfig.from_mapping(clearance)
+        venv = ClearanceCost(venv, cc)
+        if eval_env is not None:
+            eval_env = ClearanceCost(eval_env, replace(cc, weight=0.0))
     if check_final_leg_progress(final_leg_progress) == "best":
         venv = BestProgressOnFinalLeg(venv, progress_weight)
         if eval_env is not None:

@@ -248,7 +248,7 @@ def train(args: TrainArgs) -> Path:
 
     venv, eval_env = wrap_for_training(
         venv, eval_env, params.get("approach_shaping"), float(params.get("gamma", 0.99)),
-        params.get("final_leg_progress", "distance"), cfg.progress_weight(params),
+        params.get("final_leg_progress", "distance"), cfg.progress_weight(params), params.get("clearance_cost"),
     )
     from baselines.rl.residual import reference_path, residual_spec, wrap_residual
 

@@ -144,7 +144,8 @@ def build_trial(algo: str, env_id: str, params: dict[str, Any], seed: int, n_eva
     layouts = envs_mod.validation_layouts(n_eval_episodes)
     eval_env = envs_mod.make_vec_env(env_id, 1, 0, envs_mod.EVAL_SEED_SET, env_kwargs, "dummy", layout_seeds=layouts)
     venv, eval_env = wrap_for_training(
-        venv, eval_env, params.get("approach_shaping"), gamma, params.get("final_leg_progress", "distance"), cfg.progress_weight(params)
+        venv, eval_env, params.get("approach_shaping"), gamma, params.get("final_leg_progress", "distance"), cfg.progress_weight(params),
+        params.get("clearance_cost"),
     )
     venv = envs_mod.normalize(venv, norm, training=True)
     eval_env = envs_mod.normalize(eval_env, norm, training=False)

@@ -60,6 +60,32 @@ class ObservationLayout:
     gamma_max: float
     max_range: float
 
+    @classmethod
+    def from_flat_space(cls, space: spaces.Space, n_obstacles: int) -> "ObservationLayout":
+        """The layout of a flat MCAWaypoint observation space with ``n_obstacles`` obstacle rows.
+
+        v_max and gamma_max are read from the ego bounds, the lidar's range from the last bound and
+        the number of rays from the size. ValueError (naming the field) when the space is not such a layout.
+        """
+        if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+            raise ValueError(f"observation_space must be a flat Box of an MCAWaypoint env, got {space!r}")
+        if isinstance(n_obstacles, bool) or int(n_obstacles) != n_obstacles or n_obstacles < 0:
+            raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
+        head = 2 + 5 + 5 + 1  # ego, waypoint, next_waypoint, is_final
+        n_rays = space.shape[0] - head - 9 * int(n_obstacles)
+        if n_rays < 1:
+            raise ValueError(f"n_obstacles={n_obstacles} leaves {n_rays} lidar rays in an observation of size {space.shape[0]}")
+        layout = cls(
+            n_rays=n_rays, n_obstacles=int(n_obstacles), v_max=float(space.high[0]), gamma_max=float(space.high[1]),
+            max_range=float(space.high[-1]),
+        )
+        flat = layout.flat_space()
+        if not (np.array_equal(flat.low, space.low) and np.array_equal(flat.high, space.high)):
+            raise ValueError(
+                f"observation_space is not MCAWaypoint's flat layout with n_obstacles={n_obstacles} and {n_rays} lidar rays"
+            )
+        return layout
+
     def fields(self) -> list[tuple[str, tuple[int, ...], np.ndarray, np.ndarray]]:
         """(name, shape, low, high) of every field, in flat order."""
         return self._fields
