@@ -82,11 +82,16 @@ class ApproachShapingConfig:
     @classmethod
     def from_mapping(cls, value: Mapping[str, Any]) -> "ApproachShapingConfig":
         """From the YAML's ``approach_shaping: {weight: W, scale: S, heading_weight: H, ...}``; unknown keys raise ValueError."""
-        keys = tuple(f.name for f in fields(cls))
-        if not isinstance(value, Mapping):
-            raise ValueError(f"approach_shaping must be a mapping of {', '.join(keys)}; got {value!r}")
-        check_keys(value, "approach_shaping", keys)
-        return cls(**dict(value))
+        return _from_mapping(cls, value, "approach_shaping")
+
+
+def _from_mapping(cls: type, value: Any, name: str) -> Any:
+    """``cls(**value)`` for the YAML block ``name``; ValueError naming it for a non-mapping or an unknown key."""
+    keys = tuple(f.name for f in fields(cls))
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{name} must be a mapping of {', '.join(keys)}; got {value!r}")
+    check_keys(value, name, keys)
+    return cls(**dict(value))
 
 
 def waypoint_distance(obs: np.ndarray) -> np.ndarray:
@@ -230,11 +235,7 @@ class ClearanceCostConfig:
     @classmethod
     def from_mapping(cls, value: Mapping[str, Any]) -> "ClearanceCostConfig":
         """From the YAML's ``clearance_cost: {weight: W, margin: M, ...}``; unknown keys raise ValueError."""
-        keys = tuple(f.name for f in fields(cls))
-        if not isinstance(value, Mapping):
-            raise ValueError(f"clearance_cost must be a mapping of {', '.join(keys)}; got {value!r}")
-        check_keys(value, "clearance_cost", keys)
-        return cls(**dict(value))
+        return _from_mapping(cls, value, "clearance_cost")
 
 
 def clearance_cost(obs: np.ndarray, lidar: slice, config: ClearanceCostConfig) -> np.ndarray:
