@@ -41,6 +41,7 @@ from typing import Any, Mapping
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from mca_gym.config import SensorConfig
 from mca_gym.simulator.vehicle import VehicleParams
 from mca_gym.tasks.observation import ObservationLayout
 from mca_gym.validation import check_keys, check_number
@@ -222,7 +223,7 @@ class ClearanceCostConfig:
     """m, the clearance below which the cost applies, in m (the MCA keeps about 0.55 m on test)."""
     radius: float = VehicleParams().radius
     """R_R, radius of the vehicle's bounding circle around O_m, where the lidar sits, in m."""
-    n_obstacles: int = 5
+    n_obstacles: int = SensorConfig().n_obstacles
     """Obstacle rows of the observation (the sensor's default), to locate the lidar columns."""
 
     def __post_init__(self) -> None:

@@ -7,8 +7,8 @@
 # (tanh, relu, elu, leaky_relu, gelu, silu). Unknown keys are rejected against PPO.__init__.
 # Script keys: n_timesteps, n_envs, normalize, env_kwargs (e.g. reward_weights: {...}; the
 # leaderboard scores with metrics, not with the reward, so shaping it for training is allowed),
-# and the training devices approach_shaping, final_leg_progress and final_leg_starts (a
-# curriculum for the training env only; see baselines/rl/README.md).
+# and the training devices approach_shaping, final_leg_progress, clearance_cost and
+# train_env_kwargs (a curriculum for the training env only; see baselines/rl/README.md).
 #
 # The task: a car-like vehicle, v in [0, 2] m/s, steering +-0.5 rad, rate-limited actuators,
 # T_s = 0.1 s; episodes of a few hundred to ~1,500 steps (truncated at the layout's time
