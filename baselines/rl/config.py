@@ -246,8 +246,7 @@ def _check_features_extractor(pk: Mapping[str, Any], norm: Any, source: str) -> 
     allowed = set(inspect.signature(classes[name].__init__).parameters) - {"self", "observation_space"}
     if set(fkw) - allowed:
         raise ConfigError(f"{source}: unknown policy_kwargs.features_extractor_kwargs key(s) {sorted(set(fkw) - allowed)}; allowed: {sorted(allowed)}")
-    norm_obs = norm is True or (isinstance(norm, dict) and norm.get("norm_obs", True))
-    if norm_obs:
+    if (normalize_settings({"normalize": norm}) or {}).get("norm_obs"):
         raise ConfigError(
             f"{source}: policy_kwargs.features_extractor_class {name!r} scales the raw observation; "
             "set normalize: {norm_obs: false} (rewards may still be normalized)"
@@ -301,7 +300,6 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
         raise ConfigError(f"{source}: policy_kwargs.optimizer_class must be one of {list(OPTIMIZERS)}, got {pk['optimizer_class']!r}")
     if "net_arch_class" in pk:
         raise ConfigError(f"{source}: policy_kwargs.net_arch_class is not supported (classes cannot be named in the YAML)")
-    _check_features_extractor(pk, params.get("normalize", False), source)
     if "action_noise" in params and params["action_noise"] is not None:
         noise = params["action_noise"]
         if not isinstance(noise, dict) or noise.get("type") not in ACTION_NOISES or set(noise) - {"type", "sigma"}:
@@ -313,6 +311,7 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
         raise ConfigError(f"{source}: normalize must be true, false or a mapping, got {norm!r}")
     if isinstance(norm, dict) and set(norm) - set(NORMALIZE_KEYS):
         raise ConfigError(f"{source}: unknown normalize key(s) {sorted(set(norm) - set(NORMALIZE_KEYS))}; allowed: {list(NORMALIZE_KEYS)}")
+    _check_features_extractor(pk, norm, source)
     env_kwargs = params.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise ConfigError(f"{source}: env_kwargs must be a mapping, got {env_kwargs!r}")

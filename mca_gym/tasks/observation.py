@@ -71,8 +71,8 @@ class ObservationLayout:
             raise ValueError(f"observation_space must be a flat Box of an MCAWaypoint env, got {space!r}")
         if isinstance(n_obstacles, bool) or int(n_obstacles) != n_obstacles or n_obstacles < 0:
             raise ValueError(f"n_obstacles must be an integer >= 0, got {n_obstacles!r}")
-        head = 2 + 5 + 5 + 1  # ego, waypoint, next_waypoint, is_final
-        n_rays = space.shape[0] - head - 9 * int(n_obstacles)
+        no_rays = cls(n_rays=0, n_obstacles=int(n_obstacles), v_max=1.0, gamma_max=1.0, max_range=1.0)
+        n_rays = space.shape[0] - no_rays.size  # the lidar is the only field whose size is left
         if n_rays < 1:
             raise ValueError(f"n_obstacles={n_obstacles} leaves {n_rays} lidar rays in an observation of size {space.shape[0]}")
         layout = cls(
