@@ -1,4 +1,5 @@
-"""The waypoint_geometry features extractor: layout inference, features by hand, the YAML key, a saved model."""
+"""The waypoint_geometry and navigation_geometry features extractors: layout inference, features by
+hand, the obstacle geometry against Eberly's distance, the YAML key, a saved model."""
 
 from __future__ import annotations
 
@@ -10,7 +11,13 @@ import pytest
 import torch
 
 import mca_gym  # noqa: F401
-from baselines.rl.features import WaypointGeometryExtractor, unit_scales, waypoint_geometry
+from baselines.rl.features import (
+    NavigationGeometryExtractor,
+    WaypointGeometryExtractor,
+    ellipse_geometry,
+    unit_scales,
+    waypoint_geometry,
+)
 from mca_gym.tasks.observation import ObservationLayout
 
 
@@ -157,3 +164,102 @@ def test_the_config_names_the_extractors_that_exist():
     from baselines.rl.features import FEATURES_EXTRACTORS
 
     assert cfg.FEATURES_EXTRACTORS == tuple(FEATURES_EXTRACTORS)  # config keeps the names without importing torch
+
+
+# ------------------------------------------------------------------ obstacle geometry (navigation_geometry)
+def _row(x, y, axes, phi):
+    """An observation row: centre x, y, cos 2 phi, sin 2 phi, semi-axes, zero velocity."""
+    return [x, y, math.cos(2 * phi), math.sin(2 * phi), axes[0], axes[1], 0.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    "row, distance, bearing",
+    [
+        (_row(3.0, 4.0, (1.0, 1.0), 0.3), 4.0, math.atan2(4.0, 3.0)),  # a unit circle 5 m away
+        (_row(5.0, 0.0, (2.0, 1.0), 0.0), 3.0, 0.0),  # ahead, major axis towards the vehicle: its vertex
+        (_row(0.0, 3.0, (2.0, 1.0), math.pi / 2), 1.0, math.pi / 2),  # on the left, turned to point at it
+        (_row(0.0, -3.0, (2.0, 1.0), 0.0), 2.0, -math.pi / 2),  # on the right, lying across: its co-vertex
+        (_row(-4.0, 0.0, (2.0, 1.0), 0.0), 2.0, math.pi),  # straight behind: the vertex at (-2, 0)
+        (_row(0.0, -0.5, (2.0, 1.0), 0.0), -0.5, math.pi / 2),  # the origin inside: 0.5 m to the co-vertex
+    ],
+)  # fmt: skip
+def test_ellipse_geometry_by_hand(row, distance, bearing):
+    d, beta = ellipse_geometry(np.array([row]))
+    assert d[0] == pytest.approx(distance, abs=1e-9)
+    assert math.cos(beta[0] - bearing) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_ellipse_geometry_matches_eberlys_distance_and_its_point_is_on_the_boundary():
+    from mca_gym.simulator.geometry import point_ellipse_distance
+
+    rng = np.random.default_rng(7)
+    rows, ref = [], []
+    while len(rows) < 500:
+        x, y = rng.uniform(-10.0, 10.0, 2)
+        axes, om = rng.uniform(0.3, 3.0, 2), rng.uniform(-math.pi, math.pi)
+        d = point_ellipse_distance(0.0, 0.0, (x, y), tuple(axes), om)
+        if d > 0.0:  # the closed form is 0 inside
+            rows.append(_row(x, y, axes, om))
+            ref.append((d, om))
+    distance, bearing = ellipse_geometry(np.array(rows))
+    np.testing.assert_allclose(distance, [d for d, _ in ref], atol=1e-4)
+    # The point `distance` away along `bearing` lies on the ellipse: (u / a)^2 + (w / b)^2 = 1.
+    rows = np.array(rows)
+    px, py = distance * np.cos(bearing) - rows[:, 0], distance * np.sin(bearing) - rows[:, 1]
+    om = np.array([o for _, o in ref])
+    u, w = np.cos(om) * px + np.sin(om) * py, -np.sin(om) * px + np.cos(om) * py
+    np.testing.assert_allclose((u / rows[:, 4]) ** 2 + (w / rows[:, 5]) ** 2, 1.0, atol=1e-4)
+
+
+def test_navigation_features_of_an_observation_by_hand(flat_env):
+    extractor = NavigationGeometryExtractor(flat_env.observation_space, length_scale=5.0, clip=4.0)
+    assert extractor.features_dim == 94 + 8 + 5 * 4
+    obs, _ = flat_env.reset(seed=0)
+    obs = obs.copy()
+    obs[13:21] = _row(5.0, 0.0, (2.0, 1.0), 0.0)  # row 0: 3 m ahead
+    obs[21:29] = _row(0.0, 40.0, (1.0, 1.0), 0.0)  # row 1: 39 m away, beyond 4 units of 5 m
+    obs[29:37] = _row(0.0, -0.5, (2.0, 1.0), 0.0)  # row 2: the origin 0.5 m inside
+    obs[37:53] = 0.0  # rows 3 and 4: padding
+    obs[53:58] = (1.0, 1.0, 1.0, 0.0, 0.0)  # obstacle_mask
+    out = extractor(torch.as_tensor(obs[None])).numpy()[0]
+    base = WaypointGeometryExtractor(flat_env.observation_space, length_scale=5.0, clip=4.0)
+    np.testing.assert_allclose(out[:102], base(torch.as_tensor(obs[None])).numpy()[0])  # the bearing extractor's
+    expected = [
+        [3.0 / 5.0, math.log(4.0), 1.0, 0.0],
+        [4.0, math.log1p(20.0), 0.0, 1.0],  # distance clipped to 4 units, and log(1 + 4 x 5)
+        [-0.5 / 5.0, 0.0, 0.0, 1.0],  # signed distance inside, log of 0
+        [4.0, math.log1p(20.0), 0.0, 0.0],  # padding: far, no bearing
+        [4.0, math.log1p(20.0), 0.0, 0.0],
+    ]
+    np.testing.assert_allclose(out[102:].reshape(5, 4), expected, atol=1e-6)
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_a_model_with_the_navigation_extractor_loads_with_its_obstacle_features(tmp_path, flat_env):
+    from stable_baselines3 import PPO
+
+    from baselines.rl import train as rl_train
+    from tests.test_curriculum import tiny_native_run
+
+    args = tiny_native_run(
+        tmp_path, 128, "policy_kwargs.features_extractor_class=navigation_geometry",
+        "normalize={norm_obs: false, norm_reward: true}",
+    )  # fmt: skip
+    assert rl_train.main(args) == 0
+    model = PPO.load(tmp_path / "MCAWaypoint-v0__ppo__s3" / "model.zip", device="cpu")
+    assert isinstance(model.policy.features_extractor, NavigationGeometryExtractor)
+    assert model.policy.features_extractor.features_dim == 122
+    obs, _ = flat_env.reset(seed=5)
+    before = model.predict(obs, deterministic=True)[0]
+    obs[15:17] = (-obs[15], -obs[16])  # turn the first ellipse's doubled angle by 90 degrees
+    assert not np.allclose(model.predict(obs, deterministic=True)[0], before)
+
+
+def test_the_ppo_navigation_yaml_differs_from_ppo_bearing_only_in_the_extractor():
+    from baselines.rl import config as cfg
+
+    bearing = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_bearing.yml")
+    navigation = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_navigation.yml")
+    assert navigation["policy_kwargs"].pop("features_extractor_class") == "navigation_geometry"
+    assert bearing["policy_kwargs"].pop("features_extractor_class") == "waypoint_geometry"
+    assert navigation == bearing

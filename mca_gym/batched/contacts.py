@@ -27,9 +27,11 @@ EVOLUTE_ITERATIONS = 6
 """Iterations of the evolute method (each gains several digits; 6 reach ~1e-12 m here)."""
 
 
-def point_ellipse_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Signed distance (m, negative inside) from points (px, py), given in each ellipse's own
-    frame, to the boundary of the ellipse with semi-axes (a, b); elementwise."""
+def nearest_ellipse_point(
+    px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The boundary point (nx, ny) nearest to (px, py), both in the ellipse's own frame, and the
+    signed distance (m, negative inside) between them; elementwise for semi-axes (a, b)."""
     qx, qy = np.abs(px), np.abs(py)
     tx = np.full_like(qx, np.sqrt(0.5))
     ty = tx.copy()
@@ -50,7 +52,13 @@ def point_ellipse_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.
         tx, ty = tx / t, ty / t
     dist = np.hypot(qx - a * tx, qy - b * ty)
     inside = (qx / a) ** 2 + (qy / b) ** 2 < 1.0
-    return np.where(inside, -dist, dist)
+    return np.copysign(a * tx, px), np.copysign(b * ty, py), np.where(inside, -dist, dist)
+
+
+def point_ellipse_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Signed distance (m, negative inside) from points (px, py), given in each ellipse's own
+    frame, to the boundary of the ellipse with semi-axes (a, b); elementwise."""
+    return nearest_ellipse_point(px, py, a, b)[2]
 
 
 def point_segment_distance(px: np.ndarray, py: np.ndarray, wx: np.ndarray, wy: np.ndarray, ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
