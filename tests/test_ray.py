@@ -86,6 +86,8 @@ def test_ppo_settings_translate_the_sb3_hyperparameters():
     assert unnormalized["clip_obs"] is None and unnormalized["model"]["fcnet_hiddens"] == [32]
     with pytest.raises(ConfigError, match="one size for policy and value"):
         train_rllib.rllib_ppo_settings({"policy_kwargs": {"net_arch": {"pi": [64], "vf": [32]}}})
+    with pytest.raises(ConfigError, match="learning_rate: the RLlib runner takes a constant, got the schedule 'lin_3e-4'"):
+        train_rllib.rllib_ppo_settings({"learning_rate": "lin_3e-4"})
 
 
 @pytest.mark.parametrize(

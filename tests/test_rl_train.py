@@ -6,6 +6,7 @@ Every training run here is a few hundred steps with 16-unit networks; they check
 
 from __future__ import annotations
 
+import csv
 import json
 import warnings
 
@@ -110,6 +111,29 @@ def test_resume_continues_the_timestep_count(tmp_path, algo):
         assert list(data["timesteps"])[0] <= 256 < list(data["timesteps"])[-1]  # history kept across the resume
     run(tmp_path, algo, 512, "--resume")  # target reached: nothing to do, nothing rewritten
     assert len(read_json(run_dir / "training.json")["segments"]) == 2
+
+
+def test_a_linear_schedule_falls_to_zero_at_the_runs_total(tmp_path):
+    """learning_rate: lin_1e-3: 1e-3 x (1 - steps done / the run's total) at each update."""
+    from stable_baselines3 import PPO
+
+    params = cfg.load_hyperparams("ppo", ENV, overrides=["learning_rate=lin_1e-3", "clip_range=lin_0.2"])
+    kwargs = cfg.algo_kwargs(params, gym.spaces.Box(-1.0, 1.0, (2,)))
+    assert [kwargs["learning_rate"](p) for p in (1.0, 0.25, 0.0)] == pytest.approx([1e-3, 2.5e-4, 0.0])
+    assert kwargs["clip_range"](0.5) == pytest.approx(0.1)
+
+    def learning_rates(run_dir, segment):
+        with open(run_dir / "logs" / f"segment_{segment}" / "progress.csv", encoding="utf-8") as f:
+            return [float(row["train/learning_rate"]) for row in csv.DictReader(f) if row.get("train/learning_rate")]
+
+    # 2 envs x 64 steps: an update every 128 steps, after the progress is taken at 128 k steps
+    # (SB3 writes an update's row at the next rollout, so the last update has none).
+    run_dir = run(tmp_path, "ppo", 256, tiny=[*TINY["ppo"], "learning_rate=lin_1e-3"])
+    assert learning_rates(run_dir, 0) == pytest.approx([1e-3 * (1 - 128 / 256)])
+    # Extending the run to 512 steps stretches the schedule to the new total.
+    run(tmp_path, "ppo", 512, "--resume", tiny=[*TINY["ppo"], "learning_rate=lin_1e-3"])
+    assert learning_rates(run_dir, 1) == pytest.approx([1e-3 * (1 - 384 / 512)])
+    assert read_json(run_dir / "training.json")["hyperparameters"]["learning_rate"] == "lin_1e-3"
 
 
 def test_resume_without_checkpoint_starts_the_run(tmp_path):
@@ -268,6 +292,10 @@ def test_env_block_overrides_default_and_cli_overrides_both(tmp_path):
         ("normalize.norm_everything=true", r"unknown normalize key"),
         ("policy=CnnPolicyX", "policy must be one of"),
         ("nokeyvalue", "is not KEY=VALUE"),
+        ("learning_rate=lin_", r"learning_rate must be a number or lin_<start> with start > 0, got 'lin_'"),
+        ("learning_rate=lin_-3e-4", r"learning_rate must be a number or lin_<start>"),
+        ("clip_range=cosine_0.2", r"clip_range must be a number or lin_<start>, got 'cosine_0.2'"),
+        ("learning_rate=fast", r"learning_rate must be a number or lin_<start>"),
     ],
 )
 def test_bad_hyperparameters_are_rejected(override, match):

@@ -137,6 +137,29 @@ FEATURES_EXTRACTORS = ("waypoint_geometry", "navigation_geometry")
 ACTION_NOISES = ("normal", "ornstein_uhlenbeck")
 """Types allowed for ``action_noise: {type: ..., sigma: ...}`` (SAC, TD3)."""
 
+SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+"""Hyperparameters that take a linear schedule ``lin_<start>`` (rl-zoo's convention): the value falls
+linearly from <start> at the first step to 0 at the run's total_timesteps."""
+LINEAR_PREFIX = "lin_"
+
+
+def linear_schedule_start(key: str, value: Any, source: str) -> float | None:
+    """<start> of a ``lin_<start>`` value of ``key`` (a finite number > 0), None for a plain value;
+    ConfigError naming the key for any other string."""
+    if not isinstance(value, str):
+        return None
+    start = None
+    if key in SCHEDULE_KEYS and value.startswith(LINEAR_PREFIX):
+        try:
+            start = float(value[len(LINEAR_PREFIX) :])
+        except ValueError:
+            pass
+    if start is None or not math.isfinite(start) or start <= 0:
+        allowed = f"a number or {LINEAR_PREFIX}<start> with start > 0" if key in SCHEDULE_KEYS else "a number"
+        raise ConfigError(f"{source}: {key} must be {allowed}, got {value!r}")
+    return start
+
+
 META_KEYS = {
     "n_timesteps": "default total environment steps of the run",
     "n_envs": "default number of parallel environment copies",
@@ -283,6 +306,9 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
             f"{source}: unknown {algo} hyperparameter(s) {unknown}; allowed: "
             f"{sorted(allowed - set(SET_BY_SCRIPT))} (constructor of {cls.__name__}) and {sorted(META_KEYS)}"
         )
+    for key in SCHEDULE_KEYS:
+        if key in params:
+            linear_schedule_start(key, params[key], source)
     policy = params.get("policy", "MlpPolicy")
     if not isinstance(policy, str) or policy not in cls.policy_aliases:
         raise ConfigError(f"{source}: policy must be one of {sorted(cls.policy_aliases)}, got {policy!r}")
@@ -414,6 +440,12 @@ def algo_kwargs(params: Mapping[str, Any], action_space) -> dict[str, Any]:
     for key in ("n_steps", "batch_size", "n_epochs", "buffer_size", "learning_starts", "gradient_steps", "policy_delay"):
         if key in kwargs and isinstance(kwargs[key], float) and kwargs[key].is_integer():
             kwargs[key] = int(kwargs[key])
+    for key in SCHEDULE_KEYS:
+        start = linear_schedule_start(key, kwargs.get(key), "hyperparameters")
+        if start is not None:
+            from stable_baselines3.common.utils import LinearSchedule
+
+            kwargs[key] = LinearSchedule(start, 0.0, 1.0)  # progress_remaining 1 -> start, 0 -> 0
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = (int(kwargs["train_freq"][0]), str(kwargs["train_freq"][1]))
     return kwargs

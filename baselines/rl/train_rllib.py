@@ -81,6 +81,9 @@ def rllib_ppo_settings(params: Mapping[str, Any]) -> dict[str, Any]:
     observations are not normalized) and ``env_kwargs``. The batch of one iteration is SB3's
     rollout, ``n_steps * n_envs`` transitions, split into minibatches of ``batch_size``.
     """
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(params.get(key), str):
+            raise ConfigError(f"{key}: the RLlib runner takes a constant, got the schedule {params[key]!r}")
     n_envs = int(params.get("n_envs", 1))
     training = {
         "lr": float(params.get("learning_rate", 3e-4)),

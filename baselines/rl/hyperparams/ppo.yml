@@ -5,6 +5,9 @@
 # is evaluated. Write floats with a dot (3.0e-4): YAML 1.1 reads 3e-4 as a string (the loader
 # converts number-like strings anyway). activation_fn names go through an explicit table
 # (tanh, relu, elu, leaky_relu, gelu, silu). Unknown keys are rejected against PPO.__init__.
+# learning_rate and clip_range also take rl-zoo's linear schedule, lin_<start> (lin_3.0e-4): the
+# value falls linearly to 0 at the run's total steps (a run extended by --resume --timesteps
+# stretches it to the new total).
 # Script keys: n_timesteps, n_envs, normalize, env_kwargs (e.g. reward_weights: {...}; the
 # leaderboard scores with metrics, not with the reward, so shaping it for training is allowed),
 # and the training devices approach_shaping, final_leg_progress, clearance_cost and
