@@ -143,14 +143,18 @@ def test_a_trained_model_with_the_extractor_loads_and_acts_alike(tmp_path, flat_
     assert params["policy_kwargs"]["features_extractor_class"] is WaypointGeometryExtractor
 
 
-def test_the_shipped_ppo_bearing_runs_were_trained_with_the_yaml_file():
+@pytest.mark.parametrize(
+    "entry, yaml_file, extractor",
+    [("ppo-bearing", "ppo_bearing.yml", "waypoint_geometry"), ("ppo-navigation", "ppo_navigation.yml", "navigation_geometry")],
+)
+def test_the_shipped_runs_were_trained_with_their_yaml_file(entry, yaml_file, extractor):
     import json
 
     from baselines.rl import config as cfg
 
-    params = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_bearing.yml")
-    assert params["policy_kwargs"]["features_extractor_class"] == "waypoint_geometry"
-    runs = sorted((cfg.HYPERPARAMS_DIR.parent / "checkpoints").glob("MCAWaypoint-v0__ppo-bearing__s*/training.json"))
+    params = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / yaml_file)
+    assert params["policy_kwargs"]["features_extractor_class"] == extractor
+    runs = sorted((cfg.HYPERPARAMS_DIR.parent / "checkpoints").glob(f"MCAWaypoint-v0__{entry}__s*/training.json"))
     assert len(runs) == 3
     for path in runs:
         record = json.loads(path.read_text())
