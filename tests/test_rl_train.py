@@ -294,7 +294,7 @@ def test_env_block_overrides_default_and_cli_overrides_both(tmp_path):
         ("nokeyvalue", "is not KEY=VALUE"),
         ("learning_rate=lin_", r"learning_rate must be a number or lin_<start> with start > 0, got 'lin_'"),
         ("learning_rate=lin_-3e-4", r"learning_rate must be a number or lin_<start>"),
-        ("clip_range=cosine_0.2", r"clip_range must be a number or lin_<start>, got 'cosine_0.2'"),
+        ("clip_range=cosine_0.2", r"clip_range must be a number or lin_<start> with start > 0, got 'cosine_0.2'"),
         ("learning_rate=fast", r"learning_rate must be a number or lin_<start>"),
     ],
 )
