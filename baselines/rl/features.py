@@ -22,7 +22,7 @@ log(1 + d), and cos, sin of the bearing of its nearest boundary point. The rows 
 the doubled orientation and the semi-axes, so this too is computed from the observation alone.
 
 Both replace observation normalization, so they must be used with ``normalize: {norm_obs: false}``
-(``baselines.rl.config`` refuses the pair otherwise). It is pickled with the model by reference,
+(``baselines.rl.config`` refuses the pair otherwise). They are pickled with the model by reference,
 so a checkpoint loads with ``sb3:PPO:PATH`` wherever ``baselines`` is installed.
 """
 

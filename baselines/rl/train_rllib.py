@@ -41,7 +41,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from baselines.rl.config import ConfigError, load_hyperparams
+from baselines.rl.config import SCHEDULE_KEYS, ConfigError, linear_schedule_start, load_hyperparams
 
 TRAINING_JSON = "training.json"
 SHARED_MODULE_ID = "follower"
@@ -81,8 +81,8 @@ def rllib_ppo_settings(params: Mapping[str, Any]) -> dict[str, Any]:
     observations are not normalized) and ``env_kwargs``. The batch of one iteration is SB3's
     rollout, ``n_steps * n_envs`` transitions, split into minibatches of ``batch_size``.
     """
-    for key in ("learning_rate", "clip_range"):
-        if isinstance(params.get(key), str):
+    for key in SCHEDULE_KEYS:
+        if linear_schedule_start(key, params.get(key), "RLlib") is not None:
             raise ConfigError(f"{key}: the RLlib runner takes a constant, got the schedule {params[key]!r}")
     n_envs = int(params.get("n_envs", 1))
     training = {

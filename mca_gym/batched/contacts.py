@@ -27,12 +27,8 @@ EVOLUTE_ITERATIONS = 6
 """Iterations of the evolute method (each gains several digits; 6 reach ~1e-12 m here)."""
 
 
-def nearest_ellipse_point(
-    px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The boundary point (nx, ny) nearest to (px, py), both in the ellipse's own frame, and the
-    signed distance (m, negative inside) between them; elementwise for semi-axes (a, b)."""
-    qx, qy = np.abs(px), np.abs(py)
+def _evolute(qx: np.ndarray, qy: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tx, ty, signed distance): the nearest boundary point (a tx, b ty) to (qx, qy) >= 0, in the first quadrant."""
     tx = np.full_like(qx, np.sqrt(0.5))
     ty = tx.copy()
     a2b2 = a * a - b * b
@@ -52,13 +48,22 @@ def nearest_ellipse_point(
         tx, ty = tx / t, ty / t
     dist = np.hypot(qx - a * tx, qy - b * ty)
     inside = (qx / a) ** 2 + (qy / b) ** 2 < 1.0
-    return np.copysign(a * tx, px), np.copysign(b * ty, py), np.where(inside, -dist, dist)
+    return tx, ty, np.where(inside, -dist, dist)
 
 
 def point_ellipse_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Signed distance (m, negative inside) from points (px, py), given in each ellipse's own
     frame, to the boundary of the ellipse with semi-axes (a, b); elementwise."""
-    return nearest_ellipse_point(px, py, a, b)[2]
+    return _evolute(np.abs(px), np.abs(py), a, b)[2]
+
+
+def nearest_ellipse_point(
+    px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The boundary point (nx, ny) nearest to (px, py), both in the ellipse's own frame, and the
+    signed distance (m, negative inside) between them; elementwise for semi-axes (a, b)."""
+    tx, ty, distance = _evolute(np.abs(px), np.abs(py), a, b)
+    return np.copysign(a * tx, px), np.copysign(b * ty, py), distance
 
 
 def point_segment_distance(px: np.ndarray, py: np.ndarray, wx: np.ndarray, wy: np.ndarray, ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
