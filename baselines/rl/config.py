@@ -293,6 +293,13 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None, ove
     return params
 
 
+def _takes_actor_critic(cls: type) -> bool:
+    """Whether the algorithm's ``MlpPolicy`` is SB3's ``ActorCriticPolicy`` (PPO, A2C), which the YAML's extra policies subclass."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    return cls.policy_aliases.get("MlpPolicy") is ActorCriticPolicy
+
+
 def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hyperparameters") -> None:
     """Raise ValueError on keys that are neither constructor arguments of the algorithm nor META_KEYS."""
     cls = algo_class(algo)
@@ -309,14 +316,18 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
     for key in SCHEDULE_KEYS:
         if key in params:
             linear_schedule_start(key, params[key], source)
+    from baselines.rl.policies import EXTRA_POLICY_KWARGS, POLICIES, check_action_std_bounds
+
     policy = params.get("policy", "MlpPolicy")
-    if not isinstance(policy, str) or policy not in cls.policy_aliases:
-        raise ConfigError(f"{source}: policy must be one of {sorted(cls.policy_aliases)}, got {policy!r}")
+    names = sorted(cls.policy_aliases) + (sorted(POLICIES) if _takes_actor_critic(cls) else [])
+    if not isinstance(policy, str) or policy not in names:
+        raise ConfigError(f"{source}: policy must be one of {names}, got {policy!r}")
     pk = params.get("policy_kwargs") or {}
     if not isinstance(pk, dict):
         raise ConfigError(f"{source}: policy_kwargs must be a mapping, got {pk!r}")
-    policy_cls = cls.policy_aliases[policy]
+    policy_cls = cls.policy_aliases.get(policy) or cls.policy_aliases["MlpPolicy"]
     policy_allowed = set(inspect.signature(policy_cls.__init__).parameters) - {"self", "observation_space", "action_space", "lr_schedule"}
+    policy_allowed |= set(EXTRA_POLICY_KWARGS.get(policy, ()))
     bad = sorted(set(pk) - policy_allowed)
     if bad:
         raise ConfigError(f"{source}: unknown policy_kwargs key(s) {bad} for {policy_cls.__name__}; allowed: {sorted(policy_allowed)}")
@@ -324,6 +335,13 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
         raise ConfigError(f"{source}: policy_kwargs.activation_fn must be one of {list(ACTIVATIONS)}, got {pk['activation_fn']!r}")
     if "optimizer_class" in pk and pk["optimizer_class"] not in OPTIMIZERS:
         raise ConfigError(f"{source}: policy_kwargs.optimizer_class must be one of {list(OPTIMIZERS)}, got {pk['optimizer_class']!r}")
+    if "action_std_bounds" in pk:
+        try:
+            check_action_std_bounds(pk["action_std_bounds"])
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {exc}") from exc
+        if params.get("use_sde"):
+            raise ConfigError(f"{source}: policy_kwargs.action_std_bounds bounds the plain Gaussian; it cannot be used with use_sde")
     if "net_arch_class" in pk:
         raise ConfigError(f"{source}: policy_kwargs.net_arch_class is not supported (classes cannot be named in the YAML)")
     if "action_noise" in params and params["action_noise"] is not None:
@@ -421,6 +439,10 @@ def algo_kwargs(params: Mapping[str, Any], action_space) -> dict[str, Any]:
     from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 
     kwargs = {k: copy.deepcopy(v) for k, v in params.items() if k not in META_KEYS}
+    from baselines.rl.policies import POLICIES
+
+    if kwargs.get("policy") in POLICIES:
+        kwargs["policy"] = POLICIES[kwargs["policy"]]
     pk = kwargs.get("policy_kwargs")
     if pk:
         if "activation_fn" in pk:
