@@ -339,6 +339,11 @@ class PolicySource:
         return fmt
 
     @property
+    def model(self) -> Any:
+        """The loaded SB3 model of a checkpoint spec; None for other specs."""
+        return self._model
+
+    @property
     def model_spaces(self) -> tuple[Any, Any] | None:
         """(observation_space, action_space) a checkpoint was trained with; None otherwise."""
         if self._model is None:
