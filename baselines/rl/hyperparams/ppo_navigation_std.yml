@@ -8,6 +8,11 @@
 #       --eval-freq 100000 --n-eval-episodes 30
 # and evaluated with the spec sb3:PPO:PATH/model.zip (policy and extractor are pickled by reference).
 #
+# Measured (3 seeds x 2M, 5,000-5,072 s each, three runs sharing 2 cores), not shipped: the best
+# checkpoints (1.4M, 1.2M, 0.8M) succeed in 88.7% with 7.7% collisions on the first 100 validation
+# layouts, against ppo-navigation's 93.7% / 5.3%. One seed brakes as often as the MCA and still
+# collides (baselines/rl/README.md, "How ppo-navigation collides").
+#
 # Every other setting is ppo_navigation.yml's; a test checks that the files differ in nothing else.
 default:
   policy: BoundedStdMlpPolicy
