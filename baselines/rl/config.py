@@ -300,6 +300,21 @@ def _takes_actor_critic(cls: type) -> bool:
     return cls.policy_aliases.get("MlpPolicy") is ActorCriticPolicy
 
 
+def _constructor_keywords(policy_cls: type) -> set[str]:
+    """The keywords a policy class takes: its ``__init__``'s, and its bases' for as long as an
+    ``__init__`` passes ``**kwargs`` on (a subclass such as ``BoundedStdMlpPolicy``)."""
+    names: set[str] = set()
+    for klass in policy_cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        parameters = inspect.signature(init).parameters.values()
+        names |= {p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        if not any(p.kind is p.VAR_KEYWORD for p in parameters):
+            break
+    return names
+
+
 def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hyperparameters") -> None:
     """Raise ValueError on keys that are neither constructor arguments of the algorithm nor META_KEYS."""
     cls = algo_class(algo)
@@ -316,7 +331,7 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
     for key in SCHEDULE_KEYS:
         if key in params:
             linear_schedule_start(key, params[key], source)
-    from baselines.rl.policies import EXTRA_POLICY_KWARGS, POLICIES, check_action_std_bounds
+    from baselines.rl.policies import POLICIES, check_action_std_bounds
 
     policy = params.get("policy", "MlpPolicy")
     names = sorted(cls.policy_aliases) + (sorted(POLICIES) if _takes_actor_critic(cls) else [])
@@ -325,9 +340,8 @@ def validate_hyperparams(algo: str, params: Mapping[str, Any], source: str = "hy
     pk = params.get("policy_kwargs") or {}
     if not isinstance(pk, dict):
         raise ConfigError(f"{source}: policy_kwargs must be a mapping, got {pk!r}")
-    policy_cls = cls.policy_aliases.get(policy) or cls.policy_aliases["MlpPolicy"]
-    policy_allowed = set(inspect.signature(policy_cls.__init__).parameters) - {"self", "observation_space", "action_space", "lr_schedule"}
-    policy_allowed |= set(EXTRA_POLICY_KWARGS.get(policy, ()))
+    policy_cls = POLICIES.get(policy) or cls.policy_aliases[policy]
+    policy_allowed = _constructor_keywords(policy_cls) - {"self", "observation_space", "action_space", "lr_schedule"}
     bad = sorted(set(pk) - policy_allowed)
     if bad:
         raise ConfigError(f"{source}: unknown policy_kwargs key(s) {bad} for {policy_cls.__name__}; allowed: {sorted(policy_allowed)}")

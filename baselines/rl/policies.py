@@ -69,6 +69,5 @@ class BoundedStdActorCriticPolicy(ActorCriticPolicy):
 
 
 POLICIES = {"BoundedStdMlpPolicy": BoundedStdActorCriticPolicy}
-"""Policy names the hyperparameter YAML may give besides the algorithm's own aliases (PPO, A2C)."""
-EXTRA_POLICY_KWARGS = {"BoundedStdMlpPolicy": ("action_std_bounds",)}
-"""The keywords each of them takes on top of SB3's ``ActorCriticPolicy``."""
+"""Policy names the hyperparameter YAML may give besides the algorithm's own aliases (PPO, A2C);
+``baselines.rl.config`` reads the keywords each takes from its constructor."""

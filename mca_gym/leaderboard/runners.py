@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -218,12 +218,21 @@ def _waypoint_check(env_id: str, source: PolicySource, seed: int, env_kwargs: Ma
         _drive(env, source, seed, max_steps=1)
 
 
+@contextlib.contextmanager
+def _waypoint_episode(
+    env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None
+) -> Iterator[gym.Env]:
+    """The recording env after the leaderboard's episode of ``source`` on layout ``seed``; closed on exit."""
+    with contextlib.closing(_make_waypoint(env_id, source.observation_format, env_kwargs)) as env:
+        _drive(env, source, seed, max_steps=None)
+        yield env
+
+
 def waypoint_trace(
     env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None
 ) -> EpisodeTrace:
     """The recorded trace of the episode the leaderboard plays with ``source`` on layout ``seed``."""
-    with contextlib.closing(_make_waypoint(env_id, source.observation_format, env_kwargs)) as env:
-        _drive(env, source, seed, max_steps=None)
+    with _waypoint_episode(env_id, source, seed, env_kwargs) as env:
         return env.trace
 
 
@@ -232,8 +241,7 @@ def _waypoint_play(
 ) -> EpisodeResult:
     from mca_gym.evaluation.metrics import episode_metrics, to_json_safe
 
-    with contextlib.closing(_make_waypoint(env_id, source.observation_format, env_kwargs)) as env:
-        _drive(env, source, seed, max_steps=None)
+    with _waypoint_episode(env_id, source, seed, env_kwargs) as env:
         trace = env.trace
         u = env.unwrapped
         metrics = to_json_safe(episode_metrics(
