@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
-from baselines.rl.diagnose import below_full_share, collision_profile, diagnose, main, outcome
+from baselines.rl.diagnose import below_full_share, collision_profile, contact_geometry, diagnose, main, outcome
 from mca_gym.evaluation.recording import EpisodeTrace
 
 SPEED_COMMANDS = [1.0] * 10 + [0.5, 1.0, 1.2, -0.5, 1.0, 1.0, 0.995, 0.2, 1.0, 1.0]
@@ -74,7 +77,71 @@ def test_shipped_ppo_navigation_seed_1_hits_at_full_speed(tmp_path):
     assert report["outcomes"]["collision"] == 1
     (hit,) = report["collisions"]
     assert hit["speed_mps"] == pytest.approx(2.0, abs=0.01) and hit["full_share"] == 1.0
+    contact = hit["contact"]  # the ellipse it saw (the observation's nearest row), almost straight ahead (-6 deg)
+    assert contact["kind"] == "ellipse" and contact["rank"] == 0 and -0.1 < contact["gap_m"] <= 0.0
+    assert abs(contact["bearing_deg"]) < 20.0 and not contact["side"] and report["side_contacts"] == 0
     assert len(report["action_std"]) == 2 and min(report["action_std"]) > 1.0  # the unbounded std grew past 1
     out = tmp_path / "report.json"
     assert main(["--policy", "mca", "--episodes", "1", "--out", str(out)]) == 0
     assert '"success": 1' in out.read_text()
+
+
+def test_shipped_ppo_navigation_seed_2_cuts_a_corner():
+    """The README's finding: a side contact with the waypoint on the obstacle's side (validation layout 1000050)."""
+    spec = "sb3:ppo:baselines/rl/checkpoints/MCAWaypoint-v0__ppo-navigation__s2/model.zip"
+    report = diagnose("MCAWaypoint-v0", spec, [1000050])
+    (hit,) = report["collisions"]
+    contact = hit["contact"]
+    assert contact["kind"] == "ellipse" and contact["rank"] == 0
+    assert contact["side"] and contact["waypoint_same_side"] and report["cut_corners"] == 1
+    assert -100.0 < contact["bearing_deg"] < -60.0 and 8.0 < contact["waypoint_distance_m"] < 12.0
+
+
+def _stub_env(x, y, theta, obstacles, walls=(), target=(0.0, 20.0), n_obstacles=5, radius=1.2):
+    """An env-shaped namespace: ``obstacles`` are (cx, cy, a, b, Omega) in the world frame."""
+    rows = np.array([[0.0, 0.0, a, b] for (_, _, a, b, _) in obstacles]).reshape(-1, 4)
+    world = SimpleNamespace(
+        vehicles=[SimpleNamespace(x=x, y=y, theta=theta)],
+        n_obstacles=len(obstacles),
+        obstacle_centers=np.array([(cx, cy) for (cx, cy, *_) in obstacles]).reshape(-1, 2),
+        obstacle_rows=rows,
+        obstacle_angles=np.array([o[4] for o in obstacles]),
+        obstacle_max_axis=rows[:, 2:4].max(axis=1) if len(obstacles) else np.empty(0),
+        walls=np.array(walls, dtype=float).reshape(-1, 2, 2),
+    )
+    u = SimpleNamespace(
+        world=world, task=SimpleNamespace(target=lambda: (*target, 0.0, 0.0)),
+        sensor_config=SimpleNamespace(n_obstacles=n_obstacles), vehicle_params=SimpleNamespace(radius=radius),
+    )
+    return SimpleNamespace(unwrapped=u)
+
+
+def test_contact_geometry_of_a_cut_corner_by_hand():
+    # heading +y (theta = pi/2); a 2 x 1 ellipse lying along x, centred 3 m to the left (-x):
+    # its nearest point is the vertex (-1, 0), 1 m away, 90 deg to the left; the waypoint (-5, 10)
+    # is left of the heading too: a cut corner, 0.2 m inside the 1.2 m bounding circle
+    env = _stub_env(0.0, 0.0, math.pi / 2, [(-3.0, 0.0, 2.0, 1.0, 0.0)], target=(-5.0, 10.0))
+    g = contact_geometry(env)
+    assert g["kind"] == "ellipse" and g["rank"] == 0
+    assert g["gap_m"] == pytest.approx(1.0 - 1.2)
+    assert g["bearing_deg"] == pytest.approx(90.0)
+    assert g["waypoint_bearing_deg"] == pytest.approx(math.degrees(math.atan2(5.0, 10.0)))
+    assert g["waypoint_distance_m"] == pytest.approx(math.hypot(5.0, 10.0))
+    assert g["side"] and g["waypoint_same_side"]
+
+
+def test_contact_geometry_ranks_as_the_sensor_and_finds_walls_by_hand():
+    # heading +x. H: a 0.4 m circle centred 1.4 m to the right, its boundary 1.0 m away (the
+    # nearest), sensor score 1.4 - 0.4 = 1.0. B: a 5 x 0.5 ellipse lying along x centred 5.8 m to
+    # the left, its co-vertex 5.3 m away, score 5.8 - 5 = 0.8. The sensor ranks by score, so with
+    # two rows H is row 1 and with one row it is not observed.
+    hidden, long = (0.0, -1.4, 0.4, 0.4, 0.0), (0.0, 5.8, 5.0, 0.5, 0.0)
+    g = contact_geometry(_stub_env(0.0, 0.0, 0.0, [hidden, long], n_obstacles=2))
+    assert g["kind"] == "ellipse" and g["rank"] == 1
+    assert g["gap_m"] == pytest.approx(1.0 - 1.2) and g["bearing_deg"] == pytest.approx(-90.0)
+    assert g["side"] and not g["waypoint_same_side"]  # the waypoint (0, 20) lies to the left
+    assert contact_geometry(_stub_env(0.0, 0.0, 0.0, [hidden, long], n_obstacles=1))["rank"] is None
+    # a wall segment 0.9 m ahead, nearer than the ellipse: a head-on contact
+    g = contact_geometry(_stub_env(0.0, 0.0, 0.0, [hidden], walls=[((0.9, -5.0), (0.9, 5.0))]))
+    assert g["kind"] == "wall" and g["rank"] is None
+    assert g["gap_m"] == pytest.approx(0.9 - 1.2) and g["bearing_deg"] == pytest.approx(0.0) and not g["side"]

@@ -1,8 +1,9 @@
-"""Tests of baselines/rl/warm_start.py: PPO started from a DAgger learner (dagger-ppo), with tiny budgets."""
+"""Tests of baselines/rl/warm_start.py: PPO started from a DAgger learner (dagger-ppo) or an RL learner, tiny budgets."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -112,7 +113,72 @@ def test_ppo_run_from_a_dagger_learner_records_the_warm_start(dagger_run, tmp_pa
     assert shipped["warm_start"]["source_wall_time_s"] == source["wall_time_s"]
 
 
-def test_source_cost_is_empty_for_a_plain_rl_run(tmp_path):
+def test_source_cost_of_an_rl_run_counts_its_whole_training(tmp_path):
     assert ws.source_cost(tmp_path) == {}  # no training.json
-    (tmp_path / "training.json").write_text(json.dumps({"algorithm": "ppo", "timesteps": 10}))
-    assert ws.source_cost(tmp_path) == {}
+    (tmp_path / "training.json").write_text(json.dumps({"algorithm": "ppo"}))
+    assert ws.source_cost(tmp_path) == {}  # a record that counts nothing
+    (tmp_path / "training.json").write_text(json.dumps({"algorithm": "ppo", "timesteps": 10, "wall_time_s": 2.5}))
+    assert ws.source_cost(tmp_path) == {
+        "source_method": "ppo", "expert": None, "expert_queries": 0, "source_env_steps": 10, "source_wall_time_s": 2.5,
+    }
+
+
+SHIPPED_RL = Path(__file__).resolve().parents[1] / "baselines" / "rl" / "checkpoints" / f"{ENV}__ppo-navigation__s1"
+FT_YAML = cfg.HYPERPARAMS_DIR / "ppo_navigation_ft.yml"
+
+
+def test_warm_start_from_a_shipped_rl_learner_without_observation_statistics(tmp_path):
+    """ppo-navigation ran with norm_obs: false, so its vecnormalize.pkl has no obs_rms to copy."""
+    from stable_baselines3 import PPO
+
+    params = cfg.load_hyperparams("ppo", ENV, FT_YAML, ["n_steps=64", "batch_size=64"])
+    assert params["normalize"]["norm_obs"] is False
+    venv = rl_envs.normalize(
+        rl_envs.make_vec_env(ENV, 2, 9, rl_envs.TRAIN_SEED_SET, params.get("env_kwargs"), "dummy"), params["normalize"]
+    )
+    model = PPO(env=venv, seed=9, verbose=0, device="cpu", **cfg.algo_kwargs(params, venv.action_space))
+    info = ws.warm_start(model, SHIPPED_RL, init_log_std=-1.2)
+    source = PPO.load(SHIPPED_RL / "model.zip", device="cpu")
+    mine, theirs = model.policy.state_dict(), source.policy.state_dict()
+    assert all(bool((mine[k] == theirs[k]).all()) for k in theirs if k != "log_std")
+    np.testing.assert_allclose(model.policy.log_std.detach().numpy(), -1.2, rtol=1e-6)
+    record = json.loads((SHIPPED_RL / "training.json").read_text())
+    assert info["obs_rms_count"] is None and info["expert"] is None and info["expert_queries"] == 0
+    assert info["source_env_steps"] == record["timesteps"] > 1_000_000
+    assert info["source_wall_time_s"] == record["wall_time_s"]
+
+
+def test_an_rl_fine_tuning_records_the_source_steps_and_no_expert(tmp_path):
+    argv = [
+        "--env", ENV, "--algo", "ppo", "--seed", "2", "--timesteps", "128", "--n-envs", "2", "--out", str(tmp_path),
+        "--eval-freq", "0", "--checkpoint-freq", "128", "--verbose", "0", "--no-progress-bar",
+        "--hyperparams-file", str(FT_YAML), "--init-from", str(SHIPPED_RL), "--init-log-std", "-1.2",
+        "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1",
+    ]  # fmt: skip
+    assert rl_train.main(argv) == 0
+    record = json.loads((tmp_path / f"{ENV}__ppo__s2" / "training.json").read_text())
+    source = json.loads((SHIPPED_RL / "training.json").read_text())
+    assert record["env_steps"] == source["timesteps"] + record["timesteps"]
+    assert "method" not in record and "expert" not in record  # an RL learner trained on by RL: no expert anywhere
+    from baselines.rl.ship import ship_run
+
+    shipped = ship_run(tmp_path / f"{ENV}__ppo__s2", tmp_path / "shipped", which="final", method="ppo-navigation-ft")
+    assert shipped["env_steps"] == record["env_steps"] and shipped["warm_start"]["source_env_steps"] == source["timesteps"]
+
+
+def test_the_fine_tuning_yaml_differs_from_ppo_navigation_in_the_documented_keys():
+    navigation = cfg.load_hyperparams("ppo", ENV, cfg.HYPERPARAMS_DIR / "ppo_navigation.yml")
+    tuned = cfg.load_hyperparams("ppo", ENV, FT_YAML)
+    assert (tuned.pop("learning_rate"), navigation.pop("learning_rate")) == (1.0e-4, 3.0e-4)
+    assert (tuned.pop("ent_coef"), navigation.pop("ent_coef")) == (0.0, 0.01)
+    assert (tuned.pop("n_timesteps"), navigation.pop("n_timesteps")) == (1_000_000, 2_000_000)
+    weights = tuned["env_kwargs"]["reward_weights"], navigation["env_kwargs"]["reward_weights"]
+    assert (weights[0].pop("collision"), weights[1].pop("collision")) == (-200.0, -50.0)
+    assert tuned == navigation
+
+
+def test_the_clearance_fine_tuning_yaml_adds_only_the_clearance_cost():
+    tuned = cfg.load_hyperparams("ppo", ENV, FT_YAML)
+    clearance = cfg.load_hyperparams("ppo", ENV, cfg.HYPERPARAMS_DIR / "ppo_navigation_ft_clearance.yml")
+    assert clearance.pop("clearance_cost") == {"weight": 1.0, "margin": 0.5} and "clearance_cost" not in tuned
+    assert clearance == tuned

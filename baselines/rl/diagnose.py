@@ -10,6 +10,11 @@ leaderboard's episodes (same layouts, deterministic actions) and prints:
 - for each collision, the speed v at the step that made contact and, over the ``--window``
   steps up to it, the mean speed command (the action's first entry, clipped to [-1, 1]; +1 is
   v_max) and the share of those steps at full command (>= ``FULL_COMMAND``);
+- for each collision, where the thing it touched lies (:func:`contact_geometry`): an ellipse or a
+  wall, the ellipse's rank among the observation's obstacle rows (did the policy see it), the
+  gap, and the bearings of its nearest boundary point and of the current waypoint in the
+  vehicle's frame (a side contact with the waypoint on the same side is a cut corner: the
+  vehicle turned toward the waypoint before it had passed the obstacle);
 - over every step of every episode, the share commanding less than full speed: how often the
   policy brakes or cruises at all;
 - for an SB3 checkpoint, the std of its Gaussian (the bounded one of ``BoundedStdMlpPolicy``).
@@ -74,6 +79,67 @@ def collision_profile(trace: Any, window: int = WINDOW_STEPS) -> dict[str, float
     }
 
 
+SIDE_CONTACT_DEG = 45.0
+"""A contact whose nearest point lies more than this off the heading counts as on the side."""
+
+
+def _segment_points(walls: np.ndarray, x: float, y: float) -> np.ndarray:
+    """(M, 2) the point of each wall segment (M, 2, 2) nearest to (x, y)."""
+    p, e = walls[:, 0, :], walls[:, 1, :] - walls[:, 0, :]
+    t = np.clip(np.einsum("ij,ij->i", np.array([x, y]) - p, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
+    return p + t[:, None] * e
+
+
+def contact_geometry(env: Any) -> dict[str, Any]:
+    """Where the nearest obstacle or wall lies from the vehicle of an MCAWaypoint env, now (after a contact).
+
+    Returns ``kind`` (``"ellipse"`` or ``"wall"``; None in a world with neither), ``rank`` (for an ellipse, its place among the
+    observation's obstacle rows, ranked as the sensor ranks them; None when it was not in them),
+    ``gap_m`` (its distance from the vehicle's centre minus the bounding radius R_R; <= 0 in
+    contact), ``bearing_deg`` (of its nearest point, in the vehicle's frame, left positive),
+    ``waypoint_bearing_deg`` and ``waypoint_distance_m`` (the current waypoint), ``side``
+    (|bearing| > :data:`SIDE_CONTACT_DEG`) and ``waypoint_same_side`` (both bearings of one sign).
+    """
+    from baselines.rl.features import ellipse_geometry
+    from mca_gym.simulator.sensors import obstacle_offsets, rank_obstacles
+
+    u = env.unwrapped
+    world, state = u.world, u.world.vehicles[0]
+    c, s = np.cos(state.theta), np.sin(state.theta)
+    best: tuple[str | None, int | None, float, float] = (None, None, float("inf"), 0.0)
+    if world.n_obstacles:
+        rel, score = obstacle_offsets(world, state.x, state.y)
+        axes = np.asarray(world.obstacle_rows, dtype=np.float64)[:, 2:4]
+        phi = 2.0 * (np.asarray(world.obstacle_angles, dtype=np.float64) - state.theta)
+        rows = np.column_stack([c * rel[:, 0] + s * rel[:, 1], c * rel[:, 1] - s * rel[:, 0], np.cos(phi), np.sin(phi), axes])
+        distance, bearing = ellipse_geometry(rows)
+        j = int(np.argmin(distance))
+        observed = rank_obstacles(score, u.sensor_config.n_obstacles).tolist()
+        best = ("ellipse", observed.index(j) if j in observed else None, float(distance[j]), float(bearing[j]))
+    if len(world.walls):
+        points = _segment_points(np.asarray(world.walls, dtype=np.float64), state.x, state.y)
+        gaps = np.hypot(points[:, 0] - state.x, points[:, 1] - state.y)
+        k = int(np.argmin(gaps))
+        if gaps[k] < best[2]:
+            dx, dy = points[k, 0] - state.x, points[k, 1] - state.y
+            best = ("wall", None, float(gaps[k]), float(np.arctan2(c * dy - s * dx, c * dx + s * dy)))
+    kind, rank, distance, bearing = best
+    tx, ty = u.task.target()[:2]
+    dx, dy = tx - state.x, ty - state.y
+    waypoint_bearing = float(np.arctan2(c * dy - s * dx, c * dx + s * dy))
+    bearing_deg, waypoint_deg = float(np.degrees(bearing)), float(np.degrees(waypoint_bearing))
+    return {
+        "kind": kind,
+        "rank": rank,
+        "gap_m": distance - float(u.vehicle_params.radius),
+        "bearing_deg": bearing_deg,
+        "waypoint_bearing_deg": waypoint_deg,
+        "waypoint_distance_m": float(np.hypot(dx, dy)),
+        "side": abs(bearing_deg) > SIDE_CONTACT_DEG,
+        "waypoint_same_side": bool(np.sign(bearing_deg) == np.sign(waypoint_deg) != 0),
+    }
+
+
 def below_full_share(traces: Sequence[Any]) -> float:
     """Share of all steps of ``traces`` whose speed command is below :data:`FULL_COMMAND`."""
     commands = np.concatenate([speed_commands(t) for t in traces]) if traces else np.zeros(0)
@@ -91,7 +157,7 @@ def action_std(source: Any) -> list[float] | None:
 
 def diagnose(env_id: str, spec_text: str, seeds: Sequence[int], window: int = WINDOW_STEPS) -> dict[str, Any]:
     """Play ``seeds`` with the policy of ``spec_text`` and summarise how it collides (module docstring)."""
-    from mca_gym.leaderboard.runners import runner_for, waypoint_trace
+    from mca_gym.leaderboard.runners import runner_for, waypoint_episode
     from mca_gym.leaderboard.specs import parse_spec, policy_source
 
     window = _check_window(window)
@@ -99,13 +165,15 @@ def diagnose(env_id: str, spec_text: str, seeds: Sequence[int], window: int = WI
     if runner.name != "waypoint":
         raise ValueError(f"env must be an MCAWaypoint id, got {env_id!r}")
     source = policy_source(parse_spec(spec_text, runner.reference))
-    traces = [waypoint_trace(env_id, source, int(seed)) for seed in seeds]
+    traces, collisions = [], []
+    for seed in seeds:
+        with waypoint_episode(env_id, source, int(seed)) as env:
+            trace = env.trace
+            profile = collision_profile(trace, window)
+            if profile is not None:  # the episode ended on that contact: the env still holds its state
+                collisions.append({"seed": int(seed), **profile, "contact": contact_geometry(env)})
+        traces.append(trace)
     outcomes = [outcome(t) for t in traces]
-    collisions = [
-        {"seed": int(seed), **profile}
-        for seed, t in zip(seeds, traces)
-        if (profile := collision_profile(t, window)) is not None
-    ]
     return {
         "env_id": env_id,
         "policy": spec_text,
@@ -113,6 +181,8 @@ def diagnose(env_id: str, spec_text: str, seeds: Sequence[int], window: int = WI
         "window_steps": window,
         "outcomes": {name: outcomes.count(name) for name in ("success", "collision", "timeout")},
         "collisions": collisions,
+        "side_contacts": sum(c["contact"]["side"] for c in collisions),
+        "cut_corners": sum(c["contact"]["side"] and c["contact"]["waypoint_same_side"] for c in collisions),
         "below_full_share": below_full_share(traces),
         "action_std": action_std(source),
     }
@@ -127,10 +197,19 @@ def format_report(report: dict[str, Any]) -> str:
         f"  steps commanding below full speed: {100 * report['below_full_share']:.1f}%"
         + (f"; action std {report['action_std']}" if report["action_std"] is not None else ""),
     ]
+    if report["collisions"]:
+        lines.append(
+            f"  contacts on the side (> {SIDE_CONTACT_DEG:.0f} deg off the heading): {report['side_contacts']}; "
+            f"of them with the waypoint on the same side (a cut corner): {report['cut_corners']}"
+        )
     for c in report["collisions"]:
+        g = c["contact"]
+        seen = "" if g["kind"] == "wall" else (", not in the observed rows" if g["rank"] is None else f" (observed row {g['rank']})")
         lines.append(
             f"  collision seed {c['seed']} step {c['step']}: v {c['speed_mps']:.2f} m/s, last {report['window_steps']} "
-            f"steps mean speed command {c['mean_command']:+.2f}, {100 * c['full_share']:.0f}% at full"
+            f"steps mean speed command {c['mean_command']:+.2f}, {100 * c['full_share']:.0f}% at full; "
+            f"{g['kind']}{seen} at {g['bearing_deg']:+.0f} deg, waypoint at {g['waypoint_bearing_deg']:+.0f} deg "
+            f"{g['waypoint_distance_m']:.1f} m"
         )
     return "\n".join(lines)
 

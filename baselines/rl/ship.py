@@ -92,6 +92,8 @@ def ship_run(run_dir: Path, dest: Path, which: str = "best", method: str | None 
         info["method"] = method
     if record.get("warm_start"):  # a fine-tuning: where it started and what that cost
         info["warm_start"] = record["warm_start"]
+        if record.get("env_steps") is not None:  # the source's steps and this run's
+            info["env_steps"] = record["env_steps"]
     return info
 
 

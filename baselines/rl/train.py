@@ -335,11 +335,13 @@ def train(args: TrainArgs) -> Path:
         rec = dict(base_record)
         if params.get("residual") is not None:  # the reference is queried once per training step
             rec.update(method=f"residual-{args.algo}", expert=reference_path(args.env), expert_queries=timesteps, env_steps=timesteps)
-        elif warm_started and warm_started.get("source_method"):  # fine-tuning an imitation learner: dagger-ppo
+        elif warm_started and warm_started.get("expert"):  # fine-tuning an imitation learner: dagger-ppo
             rec.update(
                 method=f"{warm_started['source_method']}-{args.algo}", expert=warm_started["expert"],
                 expert_queries=warm_started["expert_queries"], env_steps=warm_started["source_env_steps"] + timesteps,
             )
+        elif warm_started and "source_env_steps" in warm_started:  # fine-tuning an RL learner: its whole cost
+            rec.update(env_steps=warm_started["source_env_steps"] + timesteps)
         rec.update(
             status=status,
             timesteps=timesteps,

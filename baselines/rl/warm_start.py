@@ -11,7 +11,9 @@ on updating them, from a count as large as the imitation dataset, so they barely
 sets the Gaussian's ``log_std`` to ``init_log_std`` (the imitation fitted it to the small
 residual of the expert's labels; PPO's exploration starts from this std instead). The value
 head keeps what the source has (untrained for an imitation learner): PPO fits it from the
-first rollout.
+first rollout. The source may also be an RL learner (``hyperparams/ppo_navigation_ft.yml``
+fine-tunes the shipped ``ppo-navigation`` seeds); one trained with ``norm_obs: false`` has no
+observation statistics, and none are copied.
 """
 
 from __future__ import annotations
@@ -55,6 +57,8 @@ def warm_start(model: Any, folder: str | Path, init_log_std: float | None = None
         with torch.no_grad():
             model.policy.log_std.fill_(float(init_log_std))
     vn = model.get_vec_normalize_env()
+    if vn is not None and not vn.norm_obs:
+        vn = None  # only the observation statistics travel; without norm_obs there are none
     if vn is not None:
         import pickle
 
@@ -69,9 +73,11 @@ def warm_start(model: Any, folder: str | Path, init_log_std: float | None = None
 def source_cost(folder: Path) -> dict[str, Any]:
     """What the source run cost, from its ``training.json``: its method, expert, expert queries, env steps, wall time.
 
-    Empty when the folder has no record or the record names no method (a plain RL run). A
-    fine-tuned imitation learner then reports ``<method>-<algo>`` (``dagger-ppo``) with the
-    source's expert queries, and its env steps counted from the source's.
+    Empty when the folder has no record. A fine-tuned imitation learner then reports
+    ``<method>-<algo>`` (``dagger-ppo``) with the source's expert queries, and its env steps counted
+    from the source's. An RL source (no expert) counts the whole run that produced it: its
+    ``timesteps`` and wall time, though the shipped checkpoint may be an earlier one (it was
+    selected after the run had cost all of them).
     """
     import json
 
@@ -79,8 +85,17 @@ def source_cost(folder: Path) -> dict[str, Any]:
     if not record_path.is_file():
         return {}
     record = json.loads(record_path.read_text(encoding="utf-8"))
-    if "method" not in record:
-        return {}
+    if record.get("expert") is None:
+        steps = record.get("env_steps") or record.get("timesteps") or record.get("total_timesteps")
+        if steps is None:
+            return {}
+        return {
+            "source_method": record.get("method", record.get("algorithm")),
+            "expert": None,
+            "expert_queries": 0,
+            "source_env_steps": int(steps),
+            "source_wall_time_s": record.get("wall_time_s"),
+        }
     return {
         "source_method": record["method"],
         "expert": record.get("expert"),

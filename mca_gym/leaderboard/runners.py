@@ -219,7 +219,7 @@ def _waypoint_check(env_id: str, source: PolicySource, seed: int, env_kwargs: Ma
 
 
 @contextlib.contextmanager
-def _waypoint_episode(
+def waypoint_episode(
     env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None
 ) -> Iterator[gym.Env]:
     """The recording env after the leaderboard's episode of ``source`` on layout ``seed``; closed on exit."""
@@ -232,7 +232,7 @@ def waypoint_trace(
     env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None
 ) -> EpisodeTrace:
     """The recorded trace of the episode the leaderboard plays with ``source`` on layout ``seed``."""
-    with _waypoint_episode(env_id, source, seed, env_kwargs) as env:
+    with waypoint_episode(env_id, source, seed, env_kwargs) as env:
         return env.trace
 
 
@@ -241,7 +241,7 @@ def _waypoint_play(
 ) -> EpisodeResult:
     from mca_gym.evaluation.metrics import episode_metrics, to_json_safe
 
-    with _waypoint_episode(env_id, source, seed, env_kwargs) as env:
+    with waypoint_episode(env_id, source, seed, env_kwargs) as env:
         trace = env.trace
         u = env.unwrapped
         metrics = to_json_safe(episode_metrics(
