@@ -10,14 +10,16 @@
 #       --run-name MCAWaypoint-v0__ppo-navigation-ftc__sK --eval-freq 50000 --n-eval-episodes 30
 # What else differs from ppo_navigation.yml, and why (baselines/rl/README.md, "How ppo-navigation collides"):
 # - collision: -200 instead of -50. The learners collide at full speed with the command at +1
-#   over the last 1.5 s; the penalty was too small a share of the normalized return for
-#   obstacle avoidance to win over progress. The validation reward that picks the best
-#   checkpoint uses the same weight, so selection weighs collisions the same way.
+#   over the last 1.5 s; the hypothesis was that the penalty was too small a share of the
+#   normalized return for obstacle avoidance to win over progress. The validation reward that
+#   picks the best checkpoint uses the same weight, so selection weighs collisions the same way.
 # - ent_coef: 0 and the std restarted at exp(-1.2) = 0.30 (--init-log-std): the learners' std
 #   had grown to 1.1-1.8 (the entropy bonus on actions that are then clipped), so training
 #   explored far from the deterministic policy that is evaluated.
 # - learning_rate: 1.0e-4, a third of the source's, to refine rather than relearn.
 # The source's 2M steps and wall time are counted in the run's cost (training.json's warm_start).
+# Result (a probe, not shipped; baselines/rl/README.md): stopped at 0.4-0.45M steps, with two
+# seeds at 3-13% and 3-17% collisions on the training's 30 validation layouts (sources: 0% and 3%).
 default:
   policy: MlpPolicy
   n_timesteps: 1000000
