@@ -101,40 +101,42 @@ def contact_geometry(env: Any) -> dict[str, Any]:
     (|bearing| > :data:`SIDE_CONTACT_DEG`) and ``waypoint_same_side`` (both bearings of one sign).
     """
     from baselines.rl.features import ellipse_geometry
+    from mca_gym.simulator.geometry import to_frame
     from mca_gym.simulator.sensors import obstacle_offsets, rank_obstacles
 
     u = env.unwrapped
     world, state = u.world, u.world.vehicles[0]
-    c, s = np.cos(state.theta), np.sin(state.theta)
+
+    def ego(x, y):  # world point(s) in the vehicle's frame
+        return to_frame(x, y, state.x, state.y, state.theta)
+
     best: tuple[str | None, int | None, float, float] = (None, None, float("inf"), 0.0)
     if world.n_obstacles:
-        rel, score = obstacle_offsets(world, state.x, state.y)
+        centres = np.asarray(world.obstacle_centers, dtype=np.float64)
         axes = np.asarray(world.obstacle_rows, dtype=np.float64)[:, 2:4]
         phi = 2.0 * (np.asarray(world.obstacle_angles, dtype=np.float64) - state.theta)
-        rows = np.column_stack([c * rel[:, 0] + s * rel[:, 1], c * rel[:, 1] - s * rel[:, 0], np.cos(phi), np.sin(phi), axes])
-        distance, bearing = ellipse_geometry(rows)
+        distance, bearing = ellipse_geometry(np.column_stack([*ego(centres[:, 0], centres[:, 1]), np.cos(phi), np.sin(phi), axes]))
         j = int(np.argmin(distance))
-        observed = rank_obstacles(score, u.sensor_config.n_obstacles).tolist()
+        observed = rank_obstacles(obstacle_offsets(world, state.x, state.y)[1], u.sensor_config.n_obstacles).tolist()
         best = ("ellipse", observed.index(j) if j in observed else None, float(distance[j]), float(bearing[j]))
     if len(world.walls):
         points = _segment_points(np.asarray(world.walls, dtype=np.float64), state.x, state.y)
         gaps = np.hypot(points[:, 0] - state.x, points[:, 1] - state.y)
         k = int(np.argmin(gaps))
         if gaps[k] < best[2]:
-            dx, dy = points[k, 0] - state.x, points[k, 1] - state.y
-            best = ("wall", None, float(gaps[k]), float(np.arctan2(c * dy - s * dx, c * dx + s * dy)))
+            wx, wy = ego(points[k, 0], points[k, 1])
+            best = ("wall", None, float(gaps[k]), float(np.arctan2(wy, wx)))
     kind, rank, distance, bearing = best
     tx, ty = u.task.target()[:2]
-    dx, dy = tx - state.x, ty - state.y
-    waypoint_bearing = float(np.arctan2(c * dy - s * dx, c * dx + s * dy))
-    bearing_deg, waypoint_deg = float(np.degrees(bearing)), float(np.degrees(waypoint_bearing))
+    px, py = ego(tx, ty)
+    bearing_deg, waypoint_deg = float(np.degrees(bearing)), float(np.degrees(np.arctan2(py, px)))
     return {
         "kind": kind,
         "rank": rank,
         "gap_m": distance - float(u.vehicle_params.radius),
         "bearing_deg": bearing_deg,
         "waypoint_bearing_deg": waypoint_deg,
-        "waypoint_distance_m": float(np.hypot(dx, dy)),
+        "waypoint_distance_m": float(np.hypot(px, py)),
         "side": abs(bearing_deg) > SIDE_CONTACT_DEG,
         "waypoint_same_side": bool(np.sign(bearing_deg) == np.sign(waypoint_deg) != 0),
     }

@@ -73,7 +73,7 @@ def warm_start(model: Any, folder: str | Path, init_log_std: float | None = None
 def source_cost(folder: Path) -> dict[str, Any]:
     """What the source run cost, from its ``training.json``: its method, expert, expert queries, env steps, wall time.
 
-    Empty when the folder has no record. A fine-tuned imitation learner then reports
+    Empty when the folder has no record, or one that counts no steps. A fine-tuned imitation learner then reports
     ``<method>-<algo>`` (``dagger-ppo``) with the source's expert queries, and its env steps counted
     from the source's. An RL source (no expert) counts the whole run that produced it: its
     ``timesteps`` and wall time, though the shipped checkpoint may be an earlier one (it was
@@ -85,21 +85,13 @@ def source_cost(folder: Path) -> dict[str, Any]:
     if not record_path.is_file():
         return {}
     record = json.loads(record_path.read_text(encoding="utf-8"))
-    if record.get("expert") is None:
-        steps = record.get("env_steps") or record.get("timesteps") or record.get("total_timesteps")
-        if steps is None:
-            return {}
-        return {
-            "source_method": record.get("method", record.get("algorithm")),
-            "expert": None,
-            "expert_queries": 0,
-            "source_env_steps": int(steps),
-            "source_wall_time_s": record.get("wall_time_s"),
-        }
+    steps = record.get("env_steps") or record.get("timesteps") or record.get("total_timesteps")
+    if steps is None:
+        return {}
     return {
-        "source_method": record["method"],
+        "source_method": record.get("method", record.get("algorithm")),
         "expert": record.get("expert"),
         "expert_queries": int(record.get("expert_queries") or 0),
-        "source_env_steps": int(record.get("env_steps") or 0),
+        "source_env_steps": int(steps),
         "source_wall_time_s": record.get("wall_time_s"),
     }

@@ -14,7 +14,7 @@ import importlib
 import math
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -23,9 +23,6 @@ import mca_gym  # noqa: F401  (registers the envs)
 from mca_gym.leaderboard.env_kwargs import make_env, merged_with
 from mca_gym.leaderboard.errors import LeaderboardError, PolicyError
 from mca_gym.leaderboard.specs import PolicySource
-
-if TYPE_CHECKING:
-    from mca_gym.evaluation.recording import EpisodeTrace
 
 #: Trajectories kept in an entry are subsampled to at most this many points per path.
 TRAJECTORY_POINTS = 200
@@ -226,14 +223,6 @@ def waypoint_episode(
     with contextlib.closing(_make_waypoint(env_id, source.observation_format, env_kwargs)) as env:
         _drive(env, source, seed, max_steps=None)
         yield env
-
-
-def waypoint_trace(
-    env_id: str, source: PolicySource, seed: int, env_kwargs: Mapping[str, Any] | None = None
-) -> EpisodeTrace:
-    """The recorded trace of the episode the leaderboard plays with ``source`` on layout ``seed``."""
-    with waypoint_episode(env_id, source, seed, env_kwargs) as env:
-        return env.trace
 
 
 def _waypoint_play(
