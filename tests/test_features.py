@@ -145,7 +145,11 @@ def test_a_trained_model_with_the_extractor_loads_and_acts_alike(tmp_path, flat_
 
 @pytest.mark.parametrize(
     "entry, yaml_file, extractor",
-    [("ppo-bearing", "ppo_bearing.yml", "waypoint_geometry"), ("ppo-navigation", "ppo_navigation.yml", "navigation_geometry")],
+    [
+        ("ppo-bearing", "ppo_bearing.yml", "waypoint_geometry"),
+        ("ppo-navigation", "ppo_navigation.yml", "navigation_geometry"),
+        ("ppo-lookahead", "ppo_lookahead.yml", "navigation_lookahead"),
+    ],
 )
 def test_the_shipped_runs_were_trained_with_their_yaml_file(entry, yaml_file, extractor):
     import json
@@ -160,7 +164,8 @@ def test_the_shipped_runs_were_trained_with_their_yaml_file(entry, yaml_file, ex
         record = json.loads(path.read_text())
         recorded = {k: v for k, v in record["hyperparameters"].items() if k != "n_timesteps"}
         assert recorded == {k: v for k, v in params.items() if k != "n_timesteps"}, path
-        assert record["total_timesteps"] == params["n_timesteps"] == 2000000  # the budget asked for
+        # the budget asked for, rounded up to whole rollouts (8 copies x 512 steps)
+        assert 0 <= record["total_timesteps"] - params["n_timesteps"] < params["n_envs"] * params["n_steps"], path
 
 
 def test_the_config_names_the_extractors_that_exist():

@@ -132,7 +132,7 @@ ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
 """Names allowed for ``policy_kwargs.activation_fn``."""
 OPTIMIZERS = ("adam", "adamw", "rmsprop")
 """Names allowed for ``policy_kwargs.optimizer_class``."""
-FEATURES_EXTRACTORS = ("waypoint_geometry", "navigation_geometry")
+FEATURES_EXTRACTORS = ("waypoint_geometry", "navigation_geometry", "navigation_lookahead")
 """Names allowed for ``policy_kwargs.features_extractor_class`` (see :mod:`baselines.rl.features`)."""
 ACTION_NOISES = ("normal", "ornstein_uhlenbeck")
 """Types allowed for ``action_noise: {type: ..., sigma: ...}`` (SAC, TD3)."""

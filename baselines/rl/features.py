@@ -21,7 +21,18 @@ evolute iteration of :func:`mca_gym.batched.contacts.nearest_ellipse_point`), sc
 log(1 + d), and cos, sin of the bearing of its nearest boundary point. The rows give the centre,
 the doubled orientation and the semi-axes, so this too is computed from the observation alone.
 
-Both replace observation normalization, so they must be used with ``normalize: {norm_obs: false}``
+:class:`NavigationLookaheadExtractor` (``navigation_lookahead``) adds a look ahead, for the corner the
+``navigation_geometry`` learners cut (``baselines/rl/README.md``: 14 of their 16 validation
+collisions are side contacts while turning toward a waypoint behind the obstacle). For each of six
+steering targets (-1, -1/2, 0, 1/2, 1 times gamma_max, and the current gamma held) it rolls the
+tricycle of eq. 6 forward from the ego origin at the current speed, the steering moving toward
+the target at the steering-rate limit, and reports the bounding circle's clearance (boundary
+distance minus R_R) to the observed ellipses, each moved at its observed velocity: the least
+clearance over the horizon and the first time it is negative (:func:`arc_clearances`). It reads the
+observation and the vehicle's parameters (the catalogue ones unless given), nothing else; walls,
+which only the lidar sees, are left out.
+
+All three replace observation normalization, so they must be used with ``normalize: {norm_obs: false}``
 (``baselines.rl.config`` refuses the pair otherwise). They are pickled with the model by reference,
 so a checkpoint loads with ``sb3:PPO:PATH`` wherever ``baselines`` is installed.
 """
@@ -29,20 +40,31 @@ so a checkpoint loads with ``sb3:PPO:PATH`` wherever ``baselines`` is installed.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import fields
 
 import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from mca_gym.batched.contacts import nearest_ellipse_point
+from mca_gym.batched.contacts import nearest_ellipse_point, point_ellipse_distance
+from mca_gym.batched.dynamics import integrate_arc, rate_limit
 from mca_gym.config import SensorConfig
+from mca_gym.simulator.vehicle import VehicleParams
 from mca_gym.tasks.observation import ObservationLayout
+from mca_gym.validation import check_integer, check_number
 
 GEOMETRY_COLUMNS = ("cos_bearing", "sin_bearing", "bearing_over_pi", "log1p_distance")
 """The features appended for each of the two waypoints, in order."""
 OBSTACLE_COLUMNS = ("distance_over_length", "log1p_distance", "cos_bearing", "sin_bearing")
 """The features appended for each obstacle row, in order (:func:`ellipse_geometry`)."""
+ARC_STEERING = (-1.0, -0.5, 0.0, 0.5, 1.0, None)
+"""The steering targets of :class:`NavigationLookaheadExtractor`'s arcs, in units of gamma_max (None: the current gamma)."""
+MAX_ARC_SAMPLES = 1000
+"""The most look-ahead steps an arc may take."""
+ARC_COLUMNS = ("least_clearance_over_length", "first_contact_over_horizon")
+"""The features appended for each arc, in order (:func:`arc_clearances`)."""
 
 
 def unit_scales(layout: ObservationLayout, length_scale: float) -> np.ndarray:
@@ -83,6 +105,66 @@ def ellipse_geometry(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(divide="ignore", invalid="ignore"):  # padding rows (a = b = 0) give NaN, masked later
         nx, ny, distance = nearest_ellipse_point(-(c * x + s * y), -(-s * x + c * y), a, b)
     return distance, np.arctan2(y + s * nx + c * ny, x + c * nx - s * ny)
+
+
+def arc_clearances(
+    rows: np.ndarray,
+    mask: np.ndarray,
+    ego: np.ndarray,
+    targets: np.ndarray,
+    vehicle: VehicleParams,
+    horizon: float,
+    n_samples: int,
+    cap: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least clearance (m, at most ``cap``) of the bounding circle over each look-ahead arc, and the first
+    time (s) it is negative (``inf`` if never), both (batch, n_arcs).
+
+    ``rows`` (batch, K, 8) and ``mask`` (batch, K) are the observation's obstacle rows; ``ego`` (batch, 2)
+    its actual v, gamma; ``targets`` (batch, n_arcs) steering targets in rad. Each arc starts at the ego
+    origin (O_m, heading 0) and takes ``n_samples`` steps of horizon / n_samples: gamma moves toward its
+    target at ``vehicle.steer_rate_max`` (:func:`mca_gym.batched.dynamics.rate_limit`), then O_m follows
+    the exact arc of eq. 6 at the held speed (:func:`~mca_gym.batched.dynamics.integrate_arc`). At each
+    step's end the clearance is the signed distance to each real ellipse, its centre moved by its
+    observed velocity times the elapsed time, minus R_R; padding rows count as infinitely far. Only the
+    pairs whose lower bound (centre distance minus the larger semi-axis) is below ``cap`` + R_R are
+    refined with :func:`mca_gym.batched.contacts.point_ellipse_distance`: the others cannot change a
+    value capped at ``cap``.
+    """
+    rows = np.asarray(rows, dtype=np.float64)
+    targets = np.asarray(targets, dtype=np.float64)
+    batch, n_arcs = targets.shape
+    dt = horizon / n_samples
+    v = np.broadcast_to(np.asarray(ego, dtype=np.float64)[:, :1], (batch, n_arcs))
+    gamma = np.broadcast_to(np.asarray(ego, dtype=np.float64)[:, 1:2], (batch, n_arcs)).copy()
+    x, y, theta = (np.zeros((batch, n_arcs)) for _ in range(3))
+    path = np.empty((2, n_samples, batch, n_arcs))
+    for k in range(n_samples):
+        gamma = rate_limit(gamma, targets, vehicle.steer_rate_max, dt)
+        x, y, theta = integrate_arc(x, y, theta, v, gamma, vehicle.wheelbase, dt)
+        path[0, k], path[1, k] = x, y
+    t = dt * np.arange(1, n_samples + 1)[:, None, None, None]  # against (samples, batch, arcs, K)
+    cx, cy, cos2, sin2, a, b, vx, vy = (rows[None, :, None, :, i] for i in range(8))
+    rx = path[0, ..., None] - (cx + vx * t)
+    ry = path[1, ..., None] - (cy + vy * t)
+    shape = rx.shape
+    a, b = np.broadcast_to(a, shape), np.broadcast_to(b, shape)
+    lower = np.hypot(rx, ry) - np.maximum(a, b)
+    real = np.broadcast_to(np.asarray(mask)[None, :, None, :] > 0.5, shape)
+    distance = np.where(real, lower, np.inf)
+    near = np.flatnonzero(real & (lower < cap + vehicle.radius))
+    if len(near):
+        phi = 0.5 * np.arctan2(np.broadcast_to(sin2, shape).take(near), np.broadcast_to(cos2, shape).take(near))
+        c, s = np.cos(phi), np.sin(phi)
+        px, py, an, bn = rx.take(near), ry.take(near), a.take(near), b.take(near)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            exact = point_ellipse_distance(c * px + s * py, -s * px + c * py, an, bn)
+        # the iteration is 0/0 at a circle's centre, where the distance is -a
+        distance.reshape(-1)[near] = np.where(np.isnan(exact), -np.minimum(an, bn), exact)
+    clearance = np.minimum(distance.min(axis=-1) - vehicle.radius, cap)  # (samples, batch, arcs)
+    hit = clearance < 0.0
+    first = np.where(hit.any(axis=0), dt * (hit.argmax(axis=0) + 1), np.inf)
+    return clearance.min(axis=0), first
 
 
 class WaypointGeometryExtractor(BaseFeaturesExtractor):
@@ -150,5 +232,64 @@ class NavigationGeometryExtractor(WaypointGeometryExtractor):
         return torch.cat([base, torch.as_tensor(features, dtype=base.dtype, device=base.device)], dim=-1)
 
 
-FEATURES_EXTRACTORS = {"waypoint_geometry": WaypointGeometryExtractor, "navigation_geometry": NavigationGeometryExtractor}
+class NavigationLookaheadExtractor(NavigationGeometryExtractor):
+    """:class:`NavigationGeometryExtractor`'s features plus, for each steering target of
+    :data:`ARC_STEERING`, :func:`arc_clearances`' least clearance (capped at ``cap``) / ``length_scale``
+    (clipped to +-``clip``) and its first-contact time / ``horizon`` (1 when none).
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        n_obstacles: int = SensorConfig().n_obstacles,
+        length_scale: float = 10.0,
+        clip: float = 5.0,
+        horizon: float = 3.0,
+        n_samples: int = 12,
+        cap: float = 3.0,
+        vehicle: VehicleParams | Mapping[str, float] | None = None,
+    ) -> None:
+        """Args: as :class:`WaypointGeometryExtractor`; the look-ahead in s (> 0); its number of steps
+        (integer >= 1); the clearance above which an arc reads as free, in m (> 0); the vehicle's
+        parameters, or a mapping of :class:`VehicleParams` fields (None: the catalogue vehicle)."""
+        horizon, cap = check_number(horizon, "horizon", 0.0, low_open=True), check_number(cap, "cap", 0.0, low_open=True)
+        n_samples = check_integer(n_samples, "n_samples", 1, MAX_ARC_SAMPLES)
+        if isinstance(vehicle, Mapping):
+            unknown = set(vehicle) - {f.name for f in fields(VehicleParams)}
+            if unknown:
+                raise ValueError(f"vehicle has unknown VehicleParams field(s) {sorted(unknown)}")
+            vehicle = VehicleParams(**vehicle)
+        if vehicle is not None and not isinstance(vehicle, VehicleParams):
+            raise ValueError(f"vehicle must be a VehicleParams, a mapping of its fields or None, got {vehicle!r}")
+        super().__init__(observation_space, n_obstacles, length_scale, clip)
+        self._features_dim += len(ARC_STEERING) * len(ARC_COLUMNS)
+        self.horizon, self.n_samples, self.cap = horizon, n_samples, cap
+        self.vehicle = vehicle or VehicleParams()
+        self._ego = ObservationLayout.from_flat_space(observation_space, n_obstacles).slices["ego"]
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        """(batch, size) raw observations -> (batch, size + 8 + 4 K + 12) features."""
+        base = super().forward(observations)
+        raw = observations.detach().cpu().numpy().astype(np.float64)
+        ego = raw[:, self._ego]
+        gamma_max = self.vehicle.gamma_max
+        targets = np.stack([ego[:, 1] if u is None else np.full(len(raw), u * gamma_max) for u in ARC_STEERING], axis=-1)
+        if self.n_obstacles:
+            least, first = arc_clearances(
+                raw[:, self._rows].reshape(len(raw), self.n_obstacles, 8), raw[:, self._mask], ego, targets,
+                self.vehicle, self.horizon, self.n_samples, self.cap,
+            )
+        else:
+            least, first = np.full(targets.shape, self.cap), np.full(targets.shape, np.inf)
+        features = np.stack(
+            (np.clip(least / self.length_scale, -self.clip, self.clip), np.minimum(first / self.horizon, 1.0)), axis=-1
+        ).reshape(len(raw), -1)
+        return torch.cat([base, torch.as_tensor(features, dtype=base.dtype, device=base.device)], dim=-1)
+
+
+FEATURES_EXTRACTORS = {
+    "waypoint_geometry": WaypointGeometryExtractor,
+    "navigation_geometry": NavigationGeometryExtractor,
+    "navigation_lookahead": NavigationLookaheadExtractor,
+}
 """Names allowed for ``policy_kwargs.features_extractor_class`` in the hyperparameter YAML."""

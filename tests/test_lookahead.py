@@ -1,0 +1,190 @@
+"""The navigation_lookahead features extractor: arc clearances worked by hand (straight, full lock
+round a pillar, a moving obstacle), the cap's shortcut against brute force, padding, the features
+of an observation, bad arguments, a trained model, its YAML, and the corner it is meant to show."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import mca_gym  # noqa: F401
+from baselines.rl.features import (
+    ARC_STEERING,
+    NavigationGeometryExtractor,
+    NavigationLookaheadExtractor,
+    arc_clearances,
+)
+from mca_gym.simulator.vehicle import VehicleParams
+
+VEHICLE = VehicleParams()  # l_b 1.28 m, R_R 1.2 m, gamma_max 0.5 rad, 1 rad/s
+
+
+@pytest.fixture(scope="module")
+def flat_env():
+    env = gym.make("MCAWaypoint-v0", observation_format="flat")
+    yield env
+    env.close()
+
+
+def _circle(x, y, r, vx=0.0, vy=0.0):
+    """An observation row for a circle of radius r (orientation 0)."""
+    return [x, y, 1.0, 0.0, r, r, vx, vy]
+
+
+def _clearances(rows, v, gamma, targets, horizon=3.0, n_samples=12, cap=3.0, mask=None):
+    rows = np.asarray(rows, dtype=float).reshape(1, -1, 8)
+    mask = np.ones(rows.shape[:2]) if mask is None else np.asarray(mask, dtype=float).reshape(1, -1)
+    least, first = arc_clearances(rows, mask, np.array([[v, gamma]]), np.asarray(targets, float).reshape(1, -1),
+                                  VEHICLE, horizon, n_samples, cap)  # fmt: skip
+    return least[0], first[0]
+
+
+def test_straight_into_a_circle():
+    # O_m at x = 2t; the circle (r 1 at x = 5) is touched once 5 - 1 - 2t <= R_R, t >= 1.4 s: the sample at
+    # 1.5 s. At 2.5 s O_m is at its centre (the evolute's 0/0 point): clearance -1 - 1.2.
+    least, first = _clearances([_circle(5.0, 0.0, 1.0)], v=2.0, gamma=0.0, targets=[0.0])
+    assert least[0] == pytest.approx(-2.2) and first[0] == pytest.approx(1.5)
+
+
+def test_full_lock_round_a_pillar_keeps_a_constant_clearance():
+    # Held at gamma_max, O_m circles (0, R) with R = l_b / tan(gamma_max) (eq. 7): a pillar of radius 0.5 there
+    # stays R - 0.5 - R_R away, whatever the number of samples.
+    radius = 1.28 / math.tan(0.5)
+    for n_samples in (3, 12, 40):
+        least, first = _clearances([_circle(0.0, radius, 0.5)], 2.0, 0.5, [0.5], n_samples=n_samples)
+        assert least[0] == pytest.approx(radius - 1.7, abs=1e-6) and first[0] == math.inf
+    # mirrored: a pillar on the right, the right-hand lock
+    least, first = _clearances([_circle(0.0, -radius, 0.5)], 2.0, -0.5, [-0.5])
+    assert least[0] == pytest.approx(radius - 1.7, abs=1e-6) and first[0] == math.inf
+
+
+def test_a_moving_obstacle_is_moved_by_its_observed_velocity():
+    # standing still; a circle (r 1) 10 m ahead closes at 2 m/s: 10 - 2 x 3 - 1 - 1.2 = 1.8 m at the horizon
+    least, first = _clearances([_circle(10.0, 0.0, 1.0, vx=-2.0)], 0.0, 0.0, [0.0])
+    assert least[0] == pytest.approx(1.8) and first[0] == math.inf
+    # at 3 m/s it touches once 10 - 3t - 1 <= 1.2, t >= 2.6 s: the sample at 2.75 s; -1.2 m at 3 s
+    least, first = _clearances([_circle(10.0, 0.0, 1.0, vx=-3.0)], 0.0, 0.0, [0.0])
+    assert least[0] == pytest.approx(-1.2) and first[0] == pytest.approx(2.75)
+
+
+def test_the_cap_only_shortens_the_work():
+    rng = np.random.default_rng(0)
+    n, k = 64, 5
+    rows = np.zeros((n, k, 8))
+    rows[..., :2] = rng.uniform(-12.0, 12.0, (n, k, 2))
+    angle = rng.uniform(-math.pi, math.pi, (n, k))
+    rows[..., 2], rows[..., 3] = np.cos(angle), np.sin(angle)
+    rows[..., 4] = rng.uniform(0.5, 4.0, (n, k))
+    rows[..., 5] = rows[..., 4] * rng.uniform(0.2, 1.0, (n, k))
+    rows[..., 6:] = rng.uniform(-1.0, 1.0, (n, k, 2))
+    mask = (rng.uniform(size=(n, k)) < 0.8).astype(float)
+    ego = np.stack((rng.uniform(0.0, 2.0, n), rng.uniform(-0.5, 0.5, n)), axis=-1)
+    targets = np.stack([ego[:, 1] if u is None else np.full(n, 0.5 * u) for u in ARC_STEERING], axis=-1)
+    capped = arc_clearances(rows, mask, ego, targets, VEHICLE, 3.0, 12, 3.0)
+    brute = arc_clearances(rows, mask, ego, targets, VEHICLE, 3.0, 12, 1e9)
+    np.testing.assert_allclose(capped[0], np.minimum(brute[0], 3.0), atol=1e-9)
+    np.testing.assert_array_equal(capped[1], brute[1])
+    assert (capped[0] < 3.0).any() and (capped[0] == 3.0).any() and np.isfinite(capped[1]).any()
+
+
+def test_padding_rows_read_as_free():
+    rows = [_circle(3.0, 0.0, 1.0), [0.0] * 8]
+    least, first = _clearances(rows, 2.0, 0.0, [0.0], mask=[0.0, 0.0])
+    assert least[0] == 3.0 and first[0] == math.inf
+
+
+def test_lookahead_features_of_an_observation_by_hand(flat_env):
+    extractor = NavigationLookaheadExtractor(flat_env.observation_space)
+    assert extractor.features_dim == 94 + 8 + 5 * 4 + 6 * 2
+    obs, _ = flat_env.reset(seed=0)
+    obs = obs.copy()
+    obs[0:2] = (2.0, 0.0)  # v, gamma
+    obs[13:21] = _circle(5.0, 0.0, 1.0)
+    obs[21:53] = 0.0
+    obs[53:58] = (1.0, 0.0, 0.0, 0.0, 0.0)
+    out = extractor(torch.as_tensor(obs[None])).numpy()[0]
+    np.testing.assert_allclose(out[:122], NavigationGeometryExtractor(flat_env.observation_space)(torch.as_tensor(obs[None])).numpy()[0])
+    arcs = out[122:].reshape(6, 2)  # -1, -1/2, 0, 1/2, 1 x gamma_max, the current gamma
+    np.testing.assert_allclose(arcs[2], [-2.2 / 10.0, 1.5 / 3.0], atol=1e-6)  # straight: test_straight_into_a_circle
+    np.testing.assert_allclose(arcs[5], arcs[2])  # the current gamma is 0
+    np.testing.assert_allclose(arcs[0], arcs[4], atol=1e-6)  # a centred circle: the two turns mirror each other
+    np.testing.assert_allclose(arcs[1], arcs[3], atol=1e-6)
+    assert arcs[4, 0] > arcs[3, 0] > arcs[2, 0]  # the harder the turn, the wider the pass
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"horizon": 0.0}, "horizon must be"),
+        ({"horizon": math.nan}, "horizon must be"),
+        ({"cap": -1.0}, "cap must be"),
+        ({"n_samples": 0}, "n_samples must be"),
+        ({"n_samples": 1.5}, "n_samples must be"),
+        ({"n_samples": True}, "n_samples must be"),
+        ({"vehicle": "shuttle"}, "vehicle must be"),
+        ({"vehicle": {"wheelbase": 1.0, "mass": 3.0}}, r"vehicle has unknown VehicleParams field\(s\) \['mass'\]"),
+        ({"vehicle": {"wheelbase": -1.0}}, "wheelbase"),
+    ],
+)
+def test_bad_lookahead_arguments_name_the_argument(flat_env, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        NavigationLookaheadExtractor(flat_env.observation_space, **kwargs)
+
+
+def test_a_vehicle_mapping_reaches_the_arcs(flat_env):
+    extractor = NavigationLookaheadExtractor(flat_env.observation_space, vehicle={"radius": 0.7})
+    assert extractor.vehicle == VehicleParams(radius=0.7)
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_a_model_with_the_lookahead_extractor_loads_with_its_arcs(tmp_path, flat_env):
+    from stable_baselines3 import PPO
+
+    from baselines.rl import train as rl_train
+    from tests.test_curriculum import tiny_native_run
+
+    args = tiny_native_run(
+        tmp_path, 128, "policy_kwargs.features_extractor_class=navigation_lookahead",
+        "policy_kwargs.features_extractor_kwargs={horizon: 2.0, n_samples: 8}",
+        "normalize={norm_obs: false, norm_reward: true}",
+    )  # fmt: skip
+    assert rl_train.main(args) == 0
+    model = PPO.load(tmp_path / "MCAWaypoint-v0__ppo__s3" / "model.zip", device="cpu")
+    extractor = model.policy.features_extractor
+    assert isinstance(extractor, NavigationLookaheadExtractor) and extractor.features_dim == 134
+    assert (extractor.horizon, extractor.n_samples) == (2.0, 8)  # the YAML's kwargs reached it
+
+
+def test_the_ppo_lookahead_yaml_differs_from_ppo_navigation_in_the_extractor_and_the_budget():
+    from baselines.rl import config as cfg
+
+    navigation = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_navigation.yml")
+    lookahead = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_lookahead.yml")
+    assert lookahead["policy_kwargs"].pop("features_extractor_class") == "navigation_lookahead"
+    assert navigation["policy_kwargs"].pop("features_extractor_class") == "navigation_geometry"
+    assert (lookahead.pop("n_timesteps"), navigation.pop("n_timesteps")) == (1200000, 2000000)
+    assert lookahead == navigation
+
+
+def test_the_held_steering_arc_shows_the_corner_ppo_navigation_cuts(flat_env):
+    """The README's finding, on validation layout 1000050 (ppo-navigation s2 cuts the corner there): more than
+    1.5 s before the contact, the arc of the steering it holds already touches the obstacle, going straight does not."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load("baselines/rl/checkpoints/MCAWaypoint-v0__ppo-navigation__s2/model.zip", device="cpu")
+    obs, _ = flat_env.reset(seed=1000050, options={"layout_seed": 1000050})
+    seen = [obs]
+    while True:
+        obs, _, terminated, truncated, info = flat_env.step(model.predict(obs, deterministic=True)[0])
+        seen.append(obs)
+        if terminated or truncated:
+            break
+    assert info["collision"]
+    arcs = NavigationLookaheadExtractor(flat_env.observation_space)(torch.as_tensor(np.array(seen))).numpy()[:, 122:]
+    first = arcs[:, 1::2]  # first contact / horizon, per arc
+    warned = np.flatnonzero((first[:, 5] < 1.0) & (first[:, 2] == 1.0))
+    assert len(warned) and len(seen) - 1 - warned[0] > 15
