@@ -131,12 +131,11 @@ def arc_clearances(
     refined with :func:`mca_gym.batched.contacts.point_ellipse_distance`: the others cannot change a
     value capped at ``cap``.
     """
-    rows = np.asarray(rows, dtype=np.float64)
-    targets = np.asarray(targets, dtype=np.float64)
+    rows, ego, targets = (np.asarray(x, dtype=np.float64) for x in (rows, ego, targets))
     batch, n_arcs = targets.shape
     dt = horizon / n_samples
-    v = np.broadcast_to(np.asarray(ego, dtype=np.float64)[:, :1], (batch, n_arcs))
-    gamma = np.broadcast_to(np.asarray(ego, dtype=np.float64)[:, 1:2], (batch, n_arcs)).copy()
+    v = np.broadcast_to(ego[:, :1], (batch, n_arcs))
+    gamma = np.broadcast_to(ego[:, 1:2], (batch, n_arcs)).copy()
     x, y, theta = (np.zeros((batch, n_arcs)) for _ in range(3))
     path = np.empty((2, n_samples, batch, n_arcs))
     for k in range(n_samples):
@@ -191,7 +190,7 @@ class WaypointGeometryExtractor(BaseFeaturesExtractor):
         self.clip, self.length_scale, self.n_obstacles = float(clip), float(length_scale), layout.n_obstacles
         self.register_buffer("inv_scale", torch.as_tensor(1.0 / unit_scales(layout, length_scale)), persistent=False)
         self._xy = [layout.slices[name].start for name in ("waypoint", "next_waypoint")]
-        self._rows, self._mask = layout.slices["obstacles"], layout.slices["obstacle_mask"]
+        self._ego, self._rows, self._mask = (layout.slices[k] for k in ("ego", "obstacles", "obstacle_mask"))
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """(batch, size) raw observations -> (batch, size + 8) features."""
@@ -265,7 +264,6 @@ class NavigationLookaheadExtractor(NavigationGeometryExtractor):
         self._features_dim += len(ARC_STEERING) * len(ARC_COLUMNS)
         self.horizon, self.n_samples, self.cap = horizon, n_samples, cap
         self.vehicle = vehicle or VehicleParams()
-        self._ego = ObservationLayout.from_flat_space(observation_space, n_obstacles).slices["ego"]
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """(batch, size) raw observations -> (batch, size + 8 + 4 K + 12) features."""
