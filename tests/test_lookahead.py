@@ -1,10 +1,12 @@
 """The navigation_lookahead features extractor: arc clearances worked by hand (straight, full lock
 round a pillar, a moving obstacle), the cap's shortcut against brute force, padding, the features
-of an observation, bad arguments, a trained model, its YAML, and the corner it is meant to show."""
+of an observation, bad arguments, a trained model, its YAML, the corner it is meant to show, and the
+compiled form (baselines.rl.lookahead_kernels) against the numpy one."""
 
 from __future__ import annotations
 
 import math
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -12,11 +14,14 @@ import pytest
 import torch
 
 import mca_gym  # noqa: F401
+from baselines.rl import features
 from baselines.rl.features import (
     ARC_STEERING,
     NavigationGeometryExtractor,
     NavigationLookaheadExtractor,
     arc_clearances,
+    lookahead_backend,
+    set_lookahead_backend,
 )
 from mca_gym.simulator.vehicle import VehicleParams
 
@@ -71,9 +76,9 @@ def test_a_moving_obstacle_is_moved_by_its_observed_velocity():
     assert least[0] == pytest.approx(-1.2) and first[0] == pytest.approx(2.75)
 
 
-def test_the_cap_only_shortens_the_work():
-    rng = np.random.default_rng(0)
-    n, k = 64, 5
+def _random_arcs(n=64, k=5, seed=0):
+    """Random ellipses (some moving, some padding) and egos: the arguments of arc_clearances before the vehicle."""
+    rng = np.random.default_rng(seed)
     rows = np.zeros((n, k, 8))
     rows[..., :2] = rng.uniform(-12.0, 12.0, (n, k, 2))
     angle = rng.uniform(-math.pi, math.pi, (n, k))
@@ -84,8 +89,13 @@ def test_the_cap_only_shortens_the_work():
     mask = (rng.uniform(size=(n, k)) < 0.8).astype(float)
     ego = np.stack((rng.uniform(0.0, 2.0, n), rng.uniform(-0.5, 0.5, n)), axis=-1)
     targets = np.stack([ego[:, 1] if u is None else np.full(n, 0.5 * u) for u in ARC_STEERING], axis=-1)
-    capped = arc_clearances(rows, mask, ego, targets, VEHICLE, 3.0, 12, 3.0)
-    brute = arc_clearances(rows, mask, ego, targets, VEHICLE, 3.0, 12, 1e9)
+    return rows, mask, ego, targets
+
+
+def test_the_cap_only_shortens_the_work():
+    arcs = _random_arcs()
+    capped = arc_clearances(*arcs, VEHICLE, 3.0, 12, 3.0)
+    brute = arc_clearances(*arcs, VEHICLE, 3.0, 12, 1e9)
     np.testing.assert_allclose(capped[0], np.minimum(brute[0], 3.0), atol=1e-9)
     np.testing.assert_array_equal(capped[1], brute[1])
     assert (capped[0] < 3.0).any() and (capped[0] == 3.0).any() and np.isfinite(capped[1]).any()
@@ -170,6 +180,17 @@ def test_the_ppo_lookahead_yaml_differs_from_ppo_navigation_in_the_extractor_and
     assert lookahead == navigation
 
 
+def test_the_10m_yaml_differs_from_ppo_lookahead_in_the_budget_and_the_update_size():
+    from baselines.rl import config as cfg
+
+    short = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_lookahead.yml")
+    long = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_lookahead_10m.yml")
+    assert (long.pop("n_timesteps"), short.pop("n_timesteps")) == (10_000_000, 1_200_000)
+    assert (long.pop("learning_rate"), short.pop("learning_rate")) == ("lin_3.0e-4", 3.0e-4)
+    assert long.pop("target_kl") == 0.03 and "target_kl" not in short
+    assert long == short
+
+
 def test_the_held_steering_arc_shows_the_corner_ppo_navigation_cuts(flat_env):
     """The README's finding, on validation layout 1000050 (ppo-navigation s2 cuts the corner there): more than
     1.5 s before the contact, the arc of the steering it holds already touches the obstacle, going straight does not."""
@@ -188,3 +209,107 @@ def test_the_held_steering_arc_shows_the_corner_ppo_navigation_cuts(flat_env):
     first = arcs[:, 1::2]  # first contact / horizon, per arc
     warned = np.flatnonzero((first[:, 5] < 1.0) & (first[:, 2] == 1.0))
     assert len(warned) and len(seen) - 1 - warned[0] > 15
+
+
+# ------------------------------------------------------------ the compiled form
+@pytest.fixture
+def restore_backend():
+    yield
+    set_lookahead_backend("numpy")
+
+
+@pytest.mark.parametrize("cap", [3.0, 1e9])
+def test_the_compiled_lookahead_equals_the_numpy_one(cap):
+    kernels = pytest.importorskip("baselines.rl.lookahead_kernels")
+    cases = [_random_arcs(seed=s) for s in range(3)]
+    # the hand cases: straight through a circle's centre (the evolute's 0/0), full lock, a moving obstacle, padding
+    lock = 1.28 / math.tan(0.5)
+    for rows, v, gamma, target in (
+        ([_circle(5.0, 0.0, 1.0)], 2.0, 0.0, 0.0),
+        ([_circle(0.0, lock, 0.5)], 2.0, 0.5, 0.5),
+        ([_circle(10.0, 0.0, 1.0, vx=-3.0)], 0.0, 0.0, 0.0),
+    ):
+        cases.append((np.array([rows], float), np.ones((1, 1)), np.array([[v, gamma]]), np.array([[target]])))
+    cases.append((np.zeros((2, 3, 8)), np.zeros((2, 3)), np.array([[1.0, 0.1], [0.0, 0.0]]), np.zeros((2, 1))))
+    for case in cases:
+        for n_samples in (1, 12):
+            want = arc_clearances(*case, VEHICLE, 3.0, n_samples, cap)
+            got = kernels.arc_clearances(*case, VEHICLE, 3.0, n_samples, cap)
+            np.testing.assert_allclose(got[0], want[0], rtol=0.0, atol=1e-12)
+            np.testing.assert_array_equal(got[1], want[1])
+    assert kernels.arc_clearances(*cases[3], VEHICLE, 3.0, 12, cap)[0][0, 0] == pytest.approx(-2.2)
+
+
+@pytest.mark.usefixtures("restore_backend")
+def test_the_numba_backend_gives_the_extractor_the_same_features(flat_env):
+    pytest.importorskip("numba")
+    seen, rng = [], np.random.default_rng(3)
+    for seed in (0, 1):
+        obs, _ = flat_env.reset(seed=seed)
+        for _ in range(150):
+            seen.append(obs)
+            obs, _, terminated, truncated, _ = flat_env.step(np.array([0.6, 0.0]) + rng.uniform(-0.4, 0.4, 2))
+            if terminated or truncated:
+                break
+    batch = torch.as_tensor(np.array(seen))
+    extractor = NavigationLookaheadExtractor(flat_env.observation_space).eval()  # eval mode: nothing kept between calls
+    want = extractor(batch)
+    set_lookahead_backend("numba")
+    assert lookahead_backend() == "numba"
+    got = extractor(batch)
+    torch.testing.assert_close(got, want, rtol=0.0, atol=1e-6)
+    assert (want[:, -12::2] < 0.3).any()  # some arc comes within the cap
+
+
+@pytest.mark.usefixtures("restore_backend")
+def test_a_bad_lookahead_backend_is_a_value_error_naming_it(monkeypatch):
+    with pytest.raises(ValueError, match=r"backend must be one of \('numpy', 'numba'\), got 'torch'"):
+        set_lookahead_backend("torch")
+    assert lookahead_backend() == "numpy" and features._lookahead["function"] is None
+    monkeypatch.setitem(sys.modules, "baselines.rl.lookahead_kernels", None)  # numba missing
+    with pytest.raises(ValueError, match="backend 'numba' needs the numba package"):
+        set_lookahead_backend("numba")
+    assert lookahead_backend() == "numpy"
+
+
+@pytest.mark.usefixtures("restore_backend")
+def test_train_refuses_a_bad_lookahead_backend_before_making_a_run(tmp_path):
+    from baselines.rl import config as cfg
+    from baselines.rl import train
+
+    with pytest.raises(cfg.ConfigError, match="--lookahead-backend: backend must be one of"):
+        train.train(cfg.TrainArgs(out=str(tmp_path), lookahead_backend="fortran"))
+    assert not list(tmp_path.iterdir()) and lookahead_backend() == "numpy"
+    assert train.parse_args(["--lookahead-backend", "numba"]).lookahead_backend == "numba"
+
+
+@pytest.mark.parametrize("cls", [NavigationGeometryExtractor, NavigationLookaheadExtractor])
+def test_training_mode_computes_each_observation_once_and_changes_nothing(flat_env, cls, monkeypatch):
+    seen = []
+    for seed in (0, 1):
+        obs, _ = flat_env.reset(seed=seed)
+        for _ in range(40):
+            seen.append(obs)
+            obs, *_ = flat_env.step(np.array([0.6, 0.2]))
+    batch = torch.as_tensor(np.array(seen))
+    extractor = cls(flat_env.observation_space).eval()
+    want = extractor(batch)
+    calls = []
+    numpy_features = extractor.numpy_features
+    monkeypatch.setattr(extractor, "numpy_features", lambda raw: calls.append(len(raw)) or numpy_features(raw))
+    extractor(batch)
+    assert calls == [80] and not extractor._memo  # eval mode (rollouts, predict): computed afresh, nothing kept
+    extractor.train()
+    first = extractor(batch[:50])
+    again = extractor(batch.flip(0))  # an epoch's shuffled minibatch: only the 30 new observations are computed
+    assert calls == [80, 50, 30] and len(extractor._memo) == 80
+    torch.testing.assert_close(first, want[:50], rtol=0.0, atol=0.0)
+    torch.testing.assert_close(again, want.flip(0), rtol=0.0, atol=0.0)
+    extractor.eval()
+    assert not extractor._memo  # a new rollout: the kept features are dropped
+    extractor.train()
+    extractor(batch[:5])
+    assert calls[-1] == 5
+    monkeypatch.setattr(features, "MEMO_SIZE", 59)  # full: the kept ones are dropped before the new are kept
+    torch.testing.assert_close(extractor(batch[:60]), want[:60], rtol=0.0, atol=0.0)
+    assert calls[-1] == 55 and len(extractor._memo) == 55

@@ -3,6 +3,8 @@
     python -m baselines.rl.bench_throughput --algo ppo --n-envs 8 --timesteps 49152
     python -m baselines.rl.bench_throughput --algo sac --timesteps 4000 --hyperparams learning_starts=1000
     python -m baselines.rl.bench_throughput --algo ppo --profile 25   # also print cProfile's top 25
+    python -m baselines.rl.bench_throughput --vec native --hyperparams-file baselines/rl/hyperparams/ppo_lookahead.yml \
+        --lookahead-backend numba   # the navigation_lookahead runs, with the compiled look-ahead
 
 Not a test: run it by hand. It builds the same vectorized, normalized env and the same model
 as ``baselines.rl.train`` (hyperparameters from the YAML), without evaluation or checkpoints,
@@ -44,12 +46,18 @@ def _timed(obj, name: str, bucket: dict[str, float], key: str) -> None:
     setattr(obj, name, wrapper)
 
 
-def measure(algo: str, env_id: str, n_envs: int, timesteps: int, vec_env: str, overrides: list[str], threads: int, seed: int = 0, profile: int = 0) -> dict[str, float]:
+def measure(
+    algo: str, env_id: str, n_envs: int, timesteps: int, vec_env: str, overrides: list[str], threads: int,
+    seed: int = 0, profile: int = 0, hyperparams_file: str | None = None, lookahead_backend: str = "numpy",
+) -> dict[str, float]:
     """Train for ``timesteps`` and return the timings (seconds) and the throughput."""
     import torch
 
+    from baselines.rl.features import set_lookahead_backend
+
     torch.set_num_threads(threads)
-    params = cfg.load_hyperparams(algo, env_id, overrides=overrides)
+    set_lookahead_backend(lookahead_backend)
+    params = cfg.load_hyperparams(algo, env_id, hyperparams_file, overrides=overrides)
     norm = cfg.normalize_settings(params)
     raw = envs_mod.make_vec_env(env_id, n_envs, seed, envs_mod.TRAIN_SEED_SET, params.get("env_kwargs"), vec_env)
     bucket = {"env": 0.0, "normalize_and_env": 0.0, "train": 0.0}
@@ -98,10 +106,18 @@ def main(argv=None) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
     parser.add_argument("--profile", type=int, default=0, metavar="N", help="also print cProfile's top N functions (slower)")
+    parser.add_argument("--hyperparams-file", default=None, help="a YAML file instead of the shipped hyperparams/ALGO.yml")
+    parser.add_argument("--lookahead-backend", default="numpy", help="the navigation_lookahead extractor's look-ahead: numpy or numba")
     args = parser.parse_args(argv)
-    r = measure(args.algo, args.env, args.n_envs, args.timesteps, args.vec_env, args.hyperparams, args.threads, profile=args.profile)
+    r = measure(
+        args.algo, args.env, args.n_envs, args.timesteps, args.vec_env, args.hyperparams, args.threads,
+        profile=args.profile, hyperparams_file=args.hyperparams_file, lookahead_backend=args.lookahead_backend,
+    )
     total = r["total_s"]
-    print(f"{args.algo} on {args.env}, n_envs={args.n_envs}, {args.vec_env}, torch threads={args.threads}")
+    print(
+        f"{args.algo} on {args.env}, n_envs={args.n_envs}, {args.vec_env}, torch threads={args.threads}, "
+        f"{args.hyperparams_file or 'shipped hyperparameters'}, look-ahead {args.lookahead_backend}"
+    )
     print(f"  {r['steps']} steps in {total:.1f} s: {r['steps_per_s']:.0f} env-steps/s")
     for key in ("env", "normalize", "train", "other"):
         print(f"  {key:<10} {r[key + '_s']:7.1f} s  {100 * r[key + '_s'] / total:5.1f} %")

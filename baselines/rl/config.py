@@ -85,6 +85,8 @@ class TrainArgs:
     """Show SB3's progress bar (tqdm + rich)."""
     torch_threads: int = 1
     """torch.set_num_threads; one thread is fastest for these small networks on a shared CPU."""
+    lookahead_backend: str = "numpy"
+    """The navigation_lookahead extractor's look-ahead: numpy or numba (compiled, the same values to ~1e-12, faster; needs the fast extra). A speed setting of the process, not saved with the model."""
     device: str = "cpu"
     """Torch device (cpu, cuda or auto)."""
     verbose: int = 1

@@ -32,6 +32,13 @@ clearance over the horizon and the first time it is negative (:func:`arc_clearan
 observation and the vehicle's parameters (the catalogue ones unless given), nothing else; walls,
 which only the lidar sees, are left out.
 
+The obstacle and arc features are numpy, computed from each batch. Two things keep their cost
+down in training, neither changing a value: in training mode (PPO's epochs) each observation's are
+computed once and kept until the mode changes (:class:`WaypointGeometryExtractor`), and
+:func:`set_lookahead_backend` ("numba", ``train --lookahead-backend numba``) swaps
+:func:`arc_clearances` for its compiled twin in :mod:`baselines.rl.lookahead_kernels`
+(``python -m benchmarks.bench_lookahead`` times both).
+
 All three replace observation normalization, so they must be used with ``normalize: {norm_obs: false}``
 (``baselines.rl.config`` refuses the pair otherwise). They are pickled with the model by reference,
 so a checkpoint loads with ``sb3:PPO:PATH`` wherever ``baselines`` is installed.
@@ -65,6 +72,13 @@ MAX_ARC_SAMPLES = 1000
 """The most look-ahead steps an arc may take."""
 ARC_COLUMNS = ("least_clearance_over_length", "first_contact_over_horizon")
 """The features appended for each arc, in order (:func:`arc_clearances`)."""
+LOOKAHEAD_BACKENDS = ("numpy", "numba")
+"""The forms of the look-ahead: :func:`arc_clearances` (the default) or its compiled twin in
+:mod:`baselines.rl.lookahead_kernels` (the same values to ~1e-12; 2.5-7x faster here, the more so on small batches; needs numba)."""
+_lookahead = {"backend": "numpy", "function": None}
+MEMO_SIZE = 65_536
+"""The most observations an extractor keeps in training mode (one PPO rollout of the shipped runs is 4,096);
+past it the kept ones are dropped, as when the mode changes (e.g. for a long imitation fit in one mode)."""
 
 
 def unit_scales(layout: ObservationLayout, length_scale: float) -> np.ndarray:
@@ -166,8 +180,39 @@ def arc_clearances(
     return clearance.min(axis=0), first
 
 
+def set_lookahead_backend(backend: str) -> None:
+    """Make every :class:`NavigationLookaheadExtractor` of this process use ``backend`` (one of
+    :data:`LOOKAHEAD_BACKENDS`). A process setting, like torch's thread count, not a saved kwarg: a model
+    trained with either form loads and evaluates with the default one.
+
+    Raises:
+        ValueError: naming ``backend`` if it is unknown, or if it is "numba" and numba is not installed.
+    """
+    if backend not in LOOKAHEAD_BACKENDS:
+        raise ValueError(f"backend must be one of {LOOKAHEAD_BACKENDS}, got {backend!r}")
+    function = None
+    if backend == "numba":
+        try:
+            from baselines.rl.lookahead_kernels import arc_clearances as function
+        except ImportError as exc:
+            raise ValueError(f"backend 'numba' needs the numba package (pip install numba): {exc}") from exc
+    _lookahead.update(backend=backend, function=function)
+
+
+def lookahead_backend() -> str:
+    """The look-ahead form this process uses (:func:`set_lookahead_backend`)."""
+    return _lookahead["backend"]
+
+
 class WaypointGeometryExtractor(BaseFeaturesExtractor):
-    """Fixed-scale flat observation plus both waypoints' bearing and log distance (see the module docstring)."""
+    """Fixed-scale flat observation plus both waypoints' bearing and log distance (see the module docstring).
+
+    The subclasses append columns computed in numpy (:meth:`numpy_features`), which have no parameters
+    and no gradient; PPO's epochs pass every rollout observation through them ``n_epochs`` times. In
+    training mode (``module.train()``, which SB3 sets for its gradient steps only) each observation's
+    are computed once and kept, keyed by the observation's bytes, until the mode changes; rollouts,
+    ``predict`` and evaluation (eval mode) compute them afresh.
+    """
 
     obstacle_columns: tuple[str, ...] = ()
     """The features appended for each obstacle row (:class:`NavigationGeometryExtractor`'s)."""
@@ -191,12 +236,40 @@ class WaypointGeometryExtractor(BaseFeaturesExtractor):
         self.register_buffer("inv_scale", torch.as_tensor(1.0 / unit_scales(layout, length_scale)), persistent=False)
         self._xy = [layout.slices[name].start for name in ("waypoint", "next_waypoint")]
         self._ego, self._rows, self._mask = (layout.slices[k] for k in ("ego", "obstacles", "obstacle_mask"))
+        self._memo: dict[bytes, np.ndarray] = {}
+        """Training mode's numpy features, by observation bytes (:meth:`train` empties it)."""
+
+    def numpy_features(self, raw: np.ndarray) -> np.ndarray:
+        """(batch, size) raw observations -> the features computed in numpy, (batch, 0) here (the subclasses' hook)."""
+        return np.empty((len(raw), 0))
+
+    def train(self, mode: bool = True) -> WaypointGeometryExtractor:
+        """``nn.Module.train``; a change of mode also empties the training-mode memo."""
+        if mode != self.training:
+            self._memo.clear()
+        return super().train(mode)
+
+    def _memoized(self, raw: np.ndarray) -> np.ndarray:
+        keys = [row.tobytes() for row in raw]
+        found = [self._memo.get(key) for key in keys]
+        missing = [i for i, row in enumerate(found) if row is None]
+        if missing:
+            if len(self._memo) + len(missing) > MEMO_SIZE:
+                self._memo.clear()
+            for i, row in zip(missing, self.numpy_features(raw[missing])):
+                found[i] = self._memo[keys[i]] = row
+        return np.stack(found)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """(batch, size) raw observations -> (batch, size + 8) features."""
+        """(batch, size) raw observations -> (batch, size + 8) features, then :meth:`numpy_features`' columns."""
         scaled = torch.clamp(observations * self.inv_scale, -self.clip, self.clip)
         geometry = [waypoint_geometry(observations[:, i : i + 2]) for i in self._xy]
-        return torch.cat([scaled, *geometry], dim=-1)
+        base = torch.cat([scaled, *geometry], dim=-1)
+        if self.features_dim == base.shape[-1]:
+            return base
+        raw = observations.detach().cpu().numpy()
+        features = self._memoized(raw) if self.training else self.numpy_features(raw)
+        return torch.cat([base, torch.as_tensor(features, dtype=base.dtype, device=base.device)], dim=-1)
 
 
 class NavigationGeometryExtractor(WaypointGeometryExtractor):
@@ -206,20 +279,19 @@ class NavigationGeometryExtractor(WaypointGeometryExtractor):
 
     Padding rows (mask 0) read as an obstacle ``clip`` length units away, straight behind nothing:
     distance ``clip``, log(1 + clip * length_scale), bearing features 0.
+
     """
 
     obstacle_columns = OBSTACLE_COLUMNS
 
-    def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """(batch, size) raw observations -> (batch, size + 8 + 4 K) features."""
-        base = super().forward(observations)
+    def numpy_features(self, raw: np.ndarray) -> np.ndarray:
+        """(batch, size) raw observations -> (batch, 4 K) obstacle features, in float64."""
         if not self.n_obstacles:
-            return base
-        raw = observations.detach().cpu().numpy()
+            return np.empty((len(raw), 0))
         distance, bearing = ellipse_geometry(raw[:, self._rows].reshape(-1, self.n_obstacles, 8))
         real = raw[:, self._mask] > 0.5
         scaled = np.where(real, np.clip(distance / self.length_scale, -self.clip, self.clip), self.clip)
-        features = np.stack(
+        return np.stack(
             (
                 scaled,
                 np.log1p(np.maximum(scaled, 0.0) * self.length_scale),
@@ -228,7 +300,7 @@ class NavigationGeometryExtractor(WaypointGeometryExtractor):
             ),
             axis=-1,
         ).reshape(len(raw), -1)
-        return torch.cat([base, torch.as_tensor(features, dtype=base.dtype, device=base.device)], dim=-1)
+
 
 
 class NavigationLookaheadExtractor(NavigationGeometryExtractor):
@@ -265,24 +337,23 @@ class NavigationLookaheadExtractor(NavigationGeometryExtractor):
         self.horizon, self.n_samples, self.cap = horizon, n_samples, cap
         self.vehicle = vehicle or VehicleParams()
 
-    def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """(batch, size) raw observations -> (batch, size + 8 + 4 K + 12) features."""
-        base = super().forward(observations)
-        raw = observations.detach().cpu().numpy().astype(np.float64)
+    def numpy_features(self, raw: np.ndarray) -> np.ndarray:
+        """(batch, size) raw observations -> (batch, 4 K + 12) obstacle and arc features, in float64."""
+        raw = raw.astype(np.float64)
         ego = raw[:, self._ego]
         gamma_max = self.vehicle.gamma_max
         targets = np.stack([ego[:, 1] if u is None else np.full(len(raw), u * gamma_max) for u in ARC_STEERING], axis=-1)
         if self.n_obstacles:
-            least, first = arc_clearances(
+            least, first = (_lookahead["function"] or arc_clearances)(
                 raw[:, self._rows].reshape(len(raw), self.n_obstacles, 8), raw[:, self._mask], ego, targets,
                 self.vehicle, self.horizon, self.n_samples, self.cap,
             )
         else:
             least, first = np.full(targets.shape, self.cap), np.full(targets.shape, np.inf)
-        features = np.stack(
+        arcs = np.stack(
             (np.clip(least / self.length_scale, -self.clip, self.clip), np.minimum(first / self.horizon, 1.0)), axis=-1
         ).reshape(len(raw), -1)
-        return torch.cat([base, torch.as_tensor(features, dtype=base.dtype, device=base.device)], dim=-1)
+        return np.concatenate([super().numpy_features(raw), arcs], axis=-1)
 
 
 FEATURES_EXTRACTORS = {

@@ -186,6 +186,12 @@ def train(args: TrainArgs) -> Path:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     torch.set_num_threads(args.torch_threads)
+    from baselines.rl.features import set_lookahead_backend
+
+    try:
+        set_lookahead_backend(args.lookahead_backend)
+    except ValueError as exc:
+        raise cfg.ConfigError(f"--lookahead-backend: {exc}") from exc
     algo_cls = cfg.algo_class(args.algo)
     run_dir = Path(args.out) / run_name(args)
     ckpt_dir = run_dir / "checkpoints"

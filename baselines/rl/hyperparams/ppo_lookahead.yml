@@ -16,6 +16,8 @@
 # session; their training.json keeps both (hyperparameters.n_timesteps 1500000, total_timesteps
 # 1200128-1200136). Measured (3 seeds, 80-82 min each with three runs sharing the 2 cores): best checkpoints at 842k, 687k, 1175k; on the first 100 validation layouts
 # 97.0% success / 2.0% collisions (98/0, 94/5, 99/1), on test 97.0% [95.7, 98.3] / 2.0% [0.7, 3.3].
+# Continued at these settings to 3.7M steps (--resume --timesteps 10000000), the runs' updates grew and their
+# validation success fell; the 10M-step budget uses ppo_lookahead_10m.yml (baselines/rl/README.md, "Toward 10M steps").
 default:
   policy: MlpPolicy
   n_timesteps: 1200000
