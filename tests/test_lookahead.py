@@ -191,6 +191,24 @@ def test_the_10m_yaml_differs_from_ppo_lookahead_in_the_budget_and_the_update_si
     assert long == short
 
 
+def test_the_sac_lookahead_yaml_is_the_tuned_sac_with_ppo_lookaheads_recipe():
+    from baselines.rl import config as cfg
+
+    tuned = cfg.load_hyperparams("sac", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "tuned" / "sac_MCAWaypoint-v0.yml")
+    sac = cfg.load_hyperparams("sac", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "sac_lookahead.yml")
+    ppo = cfg.load_hyperparams("ppo", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "ppo_lookahead.yml")
+    for key in ("env_kwargs", "train_env_kwargs", "final_leg_progress", "approach_shaping"):
+        assert sac.pop(key) == ppo[key]
+        tuned.pop(key, None)
+    assert sac["policy_kwargs"].pop("features_extractor_class") == ppo["policy_kwargs"]["features_extractor_class"]
+    assert sac["policy_kwargs"].pop("features_extractor_kwargs") == {"memo_scope": "run", "memo_size": sac["buffer_size"]}
+    assert sac["policy_kwargs"].pop("share_features_extractor") is True
+    assert sac.pop("normalize") == {"norm_obs": False, "norm_reward": False}  # the extractor scales the raw observation
+    assert tuned.pop("normalize")["norm_obs"] is True
+    assert (sac.pop("n_timesteps"), tuned.pop("n_timesteps")) == (300_000, 150_000)
+    assert sac == {**tuned, "learning_rate": pytest.approx(tuned["learning_rate"], rel=1e-3)}
+
+
 def test_the_held_steering_arc_shows_the_corner_ppo_navigation_cuts(flat_env):
     """The README's finding, on validation layout 1000050 (ppo-navigation s2 cuts the corner there): more than
     1.5 s before the contact, the arc of the steering it holds already touches the obstacle, going straight does not."""
@@ -310,6 +328,98 @@ def test_training_mode_computes_each_observation_once_and_changes_nothing(flat_e
     extractor.train()
     extractor(batch[:5])
     assert calls[-1] == 5
-    monkeypatch.setattr(features, "MEMO_SIZE", 59)  # full: the kept ones are dropped before the new are kept
+    monkeypatch.setattr(features, "MEMO_SIZE", 59)  # full: the oldest are dropped first
     torch.testing.assert_close(extractor(batch[:60]), want[:60], rtol=0.0, atol=0.0)
-    assert calls[-1] == 55 and len(extractor._memo) == 55
+    assert calls[-1] == 55 and len(extractor._memo) == 59
+    extractor(batch[1:60])
+    assert calls[-1] == 55  # nothing new: observations 1-59 were kept
+    extractor(batch[:1])
+    assert calls[-1] == 1 and len(extractor._memo) == 59  # observation 0, the oldest, had been dropped
+
+
+def _driven(flat_env, steps=40, seeds=(0, 1)):
+    seen = []
+    for seed in seeds:
+        obs, _ = flat_env.reset(seed=seed)
+        for _ in range(steps):
+            seen.append(obs)
+            obs, *_ = flat_env.step(np.array([0.6, 0.2]))
+    return torch.as_tensor(np.array(seen))
+
+
+def _counting(extractor, monkeypatch):
+    calls = []
+    numpy_features = extractor.numpy_features
+    monkeypatch.setattr(extractor, "numpy_features", lambda raw: calls.append(len(raw)) or numpy_features(raw))
+    return calls
+
+
+def test_the_run_scoped_memo_is_kept_across_modes_and_changes_nothing(flat_env, monkeypatch):
+    batch = _driven(flat_env)
+    want = NavigationLookaheadExtractor(flat_env.observation_space).eval()(batch)
+    extractor = NavigationLookaheadExtractor(flat_env.observation_space, memo_scope="run", memo_size=70).eval()
+    calls = _counting(extractor, monkeypatch)
+    torch.testing.assert_close(extractor(batch[:50]), want[:50], rtol=0.0, atol=0.0)  # a rollout fills it
+    extractor.train()  # an update: the rollout's observations are not computed again
+    torch.testing.assert_close(extractor(batch.flip(0)), want.flip(0), rtol=0.0, atol=0.0)
+    assert calls == [50, 30] and len(extractor._memo) == 70  # 80 computed, the 10 oldest dropped
+    extractor.eval()  # a target network in eval mode reads it too
+    torch.testing.assert_close(extractor(batch[10:]), want[10:], rtol=0.0, atol=0.0)
+    assert calls == [50, 30]
+    monkeypatch.setitem(features._lookahead, "backend", "numba-like")  # kept values are one backend's
+    extractor(batch[10:20])
+    assert calls[-1] == 10 and len(extractor._memo) == 10
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"memo_scope": "epoch"}, "memo_scope must be one of"),
+        ({"memo_scope": None}, "memo_scope must be one of"),
+        ({"memo_size": 0}, r"memo_size must be an integer in \[1,"),
+        ({"memo_size": 10.0}, "memo_size must be an integer"),
+    ],
+)
+@pytest.mark.parametrize("cls", [NavigationGeometryExtractor, NavigationLookaheadExtractor])
+def test_bad_memo_arguments_name_the_argument(flat_env, cls, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        cls(flat_env.observation_space, **kwargs)
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_sac_lookahead_computes_each_observation_once_per_extractor(monkeypatch):
+    # sac_lookahead.yml's memo_scope: run. A SAC update passes its replay samples through the shared
+    # actor/critic extractor and the target critic's (SB3 keeps it in eval mode); with the run memo each
+    # extractor computes an observation only the first time it sees it, the values unchanged.
+    from baselines.rl import config as cfg
+    from baselines.rl.tune import build_trial
+
+    params = cfg.load_hyperparams(
+        "sac", "MCAWaypoint-v0", cfg.HYPERPARAMS_DIR / "sac_lookahead.yml",
+        overrides=["learning_starts=40", "batch_size=32", "buffer_size=1000", "policy_kwargs.net_arch=[16]"],
+    )  # fmt: skip
+    computed: dict[int, list[bytes]] = {}
+    numpy_features = NavigationLookaheadExtractor.numpy_features
+
+    def spy(self, raw):
+        computed.setdefault(id(self), []).extend(row.tobytes() for row in raw)
+        return numpy_features(self, raw)
+
+    monkeypatch.setattr(NavigationLookaheadExtractor, "numpy_features", spy)
+    model, eval_env, _ = build_trial("sac", "MCAWaypoint-v0", params, 0, 1, "native")
+    try:
+        model.learn(200)
+        policy, buffer = model.policy, model.replay_buffer
+        assert policy.actor.features_extractor is policy.critic.features_extractor
+        assert policy.critic_target.features_extractor.memo_size == 300_000
+        n = buffer.pos
+        seen = {row.tobytes() for row in buffer.observations[:n, 0]} | {row.tobytes() for row in buffer.next_observations[:n, 0]}
+        assert len(computed) == 2 and model.num_timesteps == 200
+        for rows in computed.values():  # 40 updates x 4 gradient steps x 6 batches of 32 without the memo
+            assert len(rows) == len(set(rows)) and set(rows) <= seen
+        obs = torch.as_tensor(buffer.next_observations[:n, 0])
+        fresh = NavigationLookaheadExtractor(eval_env.observation_space).eval()
+        torch.testing.assert_close(policy.critic_target.features_extractor(obs), fresh(obs), rtol=0.0, atol=0.0)
+    finally:
+        model.env.close()
+        eval_env.close()

@@ -33,8 +33,9 @@ observation and the vehicle's parameters (the catalogue ones unless given), noth
 which only the lidar sees, are left out.
 
 The obstacle and arc features are numpy, computed from each batch. Two things keep their cost
-down in training, neither changing a value: in training mode (PPO's epochs) each observation's are
-computed once and kept until the mode changes (:class:`WaypointGeometryExtractor`), and
+down in training, neither changing a value: a memo of each observation's features, kept for one
+update in training mode (PPO's epochs) or, with ``memo_scope="run"``, for the whole run (an
+off-policy replay buffer's transitions; :class:`WaypointGeometryExtractor`), and
 :func:`set_lookahead_backend` ("numba", ``train --lookahead-backend numba``) swaps
 :func:`arc_clearances` for its compiled twin in :mod:`baselines.rl.lookahead_kernels`
 (``python -m benchmarks.bench_lookahead`` times both).
@@ -55,6 +56,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from baselines.rl.row_memo import RowMemo
 from mca_gym.batched.contacts import nearest_ellipse_point, point_ellipse_distance
 from mca_gym.batched.dynamics import integrate_arc, rate_limit
 from mca_gym.config import SensorConfig
@@ -77,8 +79,10 @@ LOOKAHEAD_BACKENDS = ("numpy", "numba")
 :mod:`baselines.rl.lookahead_kernels` (the same values to ~1e-12; 2.5-7x faster here, the more so on small batches; needs numba)."""
 _lookahead = {"backend": "numpy", "function": None}
 MEMO_SIZE = 65_536
-"""The most observations an extractor keeps in training mode (one PPO rollout of the shipped runs is 4,096);
-past it the kept ones are dropped, as when the mode changes (e.g. for a long imitation fit in one mode)."""
+"""The most observations an extractor keeps by default (one PPO rollout of the shipped runs is 4,096);
+past it the oldest are dropped first (e.g. in a long imitation fit in one mode)."""
+MEMO_SCOPES = ("update", "run")
+"""How long an extractor keeps each observation's numpy features (:class:`WaypointGeometryExtractor`)."""
 
 
 def unit_scales(layout: ObservationLayout, length_scale: float) -> np.ndarray:
@@ -208,10 +212,20 @@ class WaypointGeometryExtractor(BaseFeaturesExtractor):
     """Fixed-scale flat observation plus both waypoints' bearing and log distance (see the module docstring).
 
     The subclasses append columns computed in numpy (:meth:`numpy_features`), which have no parameters
-    and no gradient; PPO's epochs pass every rollout observation through them ``n_epochs`` times. In
-    training mode (``module.train()``, which SB3 sets for its gradient steps only) each observation's
-    are computed once and kept, keyed by the observation's bytes, until the mode changes; rollouts,
-    ``predict`` and evaluation (eval mode) compute them afresh.
+    and no gradient, and which a memo keyed by the observation's bytes computes once per observation
+    (values are the same either way):
+
+    * ``memo_scope="update"`` (the default): in training mode only (``module.train()``, which SB3 sets
+      for its gradient steps), emptied when the mode changes. PPO's epochs pass every rollout
+      observation through the extractor ``n_epochs`` times and never again; rollouts, ``predict`` and
+      evaluation (eval mode) compute afresh.
+    * ``memo_scope="run"``: in every mode, kept across updates. An off-policy learner resamples each
+      replay-buffer transition many times, through the actor, the critic and the target critic (which
+      SB3 keeps in eval mode); its rollouts fill the memo. Meant for training: a model saved with it
+      keeps it when loaded, the numbers it gives being the same.
+
+    At most ``memo_size`` observations are kept (None: :data:`MEMO_SIZE`), the oldest dropped first;
+    for ``"run"`` the replay buffer's size is the natural choice.
     """
 
     obstacle_columns: tuple[str, ...] = ()
@@ -223,42 +237,47 @@ class WaypointGeometryExtractor(BaseFeaturesExtractor):
         n_obstacles: int = SensorConfig().n_obstacles,
         length_scale: float = 10.0,
         clip: float = 5.0,
+        memo_scope: str = "update",
+        memo_size: int | None = None,
     ) -> None:
         """Args: the env's flat observation space; its number of obstacle rows; the length unit in m (> 0);
-        the bound of the scaled columns (> 0)."""
+        the bound of the scaled columns (> 0); the memo's lifetime (one of :data:`MEMO_SCOPES`) and its
+        most observations (integer >= 1, None: :data:`MEMO_SIZE` at the time of use)."""
         layout = ObservationLayout.from_flat_space(observation_space, n_obstacles)
         for name, value in (("length_scale", length_scale), ("clip", clip)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if memo_scope not in MEMO_SCOPES:
+            raise ValueError(f"memo_scope must be one of {MEMO_SCOPES}, got {memo_scope!r}")
+        if memo_size is not None:
+            memo_size = check_integer(memo_size, "memo_size", 1, 10**9)
         extra = 2 * len(GEOMETRY_COLUMNS) + layout.n_obstacles * len(self.obstacle_columns)
         super().__init__(observation_space, features_dim=layout.size + extra)
         self.clip, self.length_scale, self.n_obstacles = float(clip), float(length_scale), layout.n_obstacles
         self.register_buffer("inv_scale", torch.as_tensor(1.0 / unit_scales(layout, length_scale)), persistent=False)
         self._xy = [layout.slices[name].start for name in ("waypoint", "next_waypoint")]
         self._ego, self._rows, self._mask = (layout.slices[k] for k in ("ego", "obstacles", "obstacle_mask"))
-        self._memo: dict[bytes, np.ndarray] = {}
-        """Training mode's numpy features, by observation bytes (:meth:`train` empties it)."""
+        self.memo_scope, self.memo_size = memo_scope, memo_size
+        self._memo = RowMemo()
+        """The numpy features already computed, by observation bytes (float32, as used)."""
+        self._memo_backend = lookahead_backend()
 
     def numpy_features(self, raw: np.ndarray) -> np.ndarray:
         """(batch, size) raw observations -> the features computed in numpy, (batch, 0) here (the subclasses' hook)."""
         return np.empty((len(raw), 0))
 
     def train(self, mode: bool = True) -> WaypointGeometryExtractor:
-        """``nn.Module.train``; a change of mode also empties the training-mode memo."""
-        if mode != self.training:
+        """``nn.Module.train``; with ``memo_scope="update"`` a change of mode also empties the memo."""
+        if mode != self.training and self.memo_scope == "update":
             self._memo.clear()
         return super().train(mode)
 
     def _memoized(self, raw: np.ndarray) -> np.ndarray:
-        keys = [row.tobytes() for row in raw]
-        found = [self._memo.get(key) for key in keys]
-        missing = [i for i, row in enumerate(found) if row is None]
-        if missing:
-            if len(self._memo) + len(missing) > MEMO_SIZE:
-                self._memo.clear()
-            for i, row in zip(missing, self.numpy_features(raw[missing])):
-                found[i] = self._memo[keys[i]] = row
-        return np.stack(found)
+        """:meth:`numpy_features` of the rows not in the memo, the others' from it (see the class docstring)."""
+        if self._memo_backend != lookahead_backend():  # kept values are one form's
+            self._memo.clear()
+            self._memo_backend = lookahead_backend()
+        return self._memo(raw, self.numpy_features, self.memo_size or MEMO_SIZE)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """(batch, size) raw observations -> (batch, size + 8) features, then :meth:`numpy_features`' columns."""
@@ -268,7 +287,7 @@ class WaypointGeometryExtractor(BaseFeaturesExtractor):
         if self.features_dim == base.shape[-1]:
             return base
         raw = observations.detach().cpu().numpy()
-        features = self._memoized(raw) if self.training else self.numpy_features(raw)
+        features = self._memoized(raw) if self.training or self.memo_scope == "run" else self.numpy_features(raw)
         return torch.cat([base, torch.as_tensor(features, dtype=base.dtype, device=base.device)], dim=-1)
 
 
@@ -319,10 +338,13 @@ class NavigationLookaheadExtractor(NavigationGeometryExtractor):
         n_samples: int = 12,
         cap: float = 3.0,
         vehicle: VehicleParams | Mapping[str, float] | None = None,
+        memo_scope: str = "update",
+        memo_size: int | None = None,
     ) -> None:
         """Args: as :class:`WaypointGeometryExtractor`; the look-ahead in s (> 0); its number of steps
         (integer >= 1); the clearance above which an arc reads as free, in m (> 0); the vehicle's
-        parameters, or a mapping of :class:`VehicleParams` fields (None: the catalogue vehicle)."""
+        parameters, or a mapping of :class:`VehicleParams` fields (None: the catalogue vehicle); the
+        memo's scope and size (as :class:`WaypointGeometryExtractor`)."""
         horizon, cap = check_number(horizon, "horizon", 0.0, low_open=True), check_number(cap, "cap", 0.0, low_open=True)
         n_samples = check_integer(n_samples, "n_samples", 1, MAX_ARC_SAMPLES)
         if isinstance(vehicle, Mapping):
@@ -332,7 +354,7 @@ class NavigationLookaheadExtractor(NavigationGeometryExtractor):
             vehicle = VehicleParams(**vehicle)
         if vehicle is not None and not isinstance(vehicle, VehicleParams):
             raise ValueError(f"vehicle must be a VehicleParams, a mapping of its fields or None, got {vehicle!r}")
-        super().__init__(observation_space, n_obstacles, length_scale, clip)
+        super().__init__(observation_space, n_obstacles, length_scale, clip, memo_scope, memo_size)
         self._features_dim += len(ARC_STEERING) * len(ARC_COLUMNS)
         self.horizon, self.n_samples, self.cap = horizon, n_samples, cap
         self.vehicle = vehicle or VehicleParams()
