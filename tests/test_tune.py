@@ -86,3 +86,39 @@ def test_validation_score_credits_a_failure_a_tenth_of_its_passed_fraction() -> 
     want = np.mean([tune.FAILURE_CREDIT * (n - 1) / n for n in counts])  # every waypoint but the last, then a timeout
     assert tune.validation_score(policy, env, counts) == pytest.approx(want)
     assert tune.FAILURE_CREDIT == 0.1
+
+
+def test_a_trial_from_another_yaml_keeps_its_recipe_and_takes_its_name(tmp_path, monkeypatch) -> None:
+    # sac_lookahead.yml: the look-ahead extractor and ppo-lookahead's recipe; the shaping is held at the
+    # file's value by a fixed override, the rest of sample_sac's space is drawn.
+    monkeypatch.chdir(tmp_path)
+    best = tmp_path / "best.yml"
+    shaping = "approach_shaping={weight: 10.0, scale: 1.0, final_heading_weight: 1.0}"
+    argv = [
+        "--algo", "sac", "--hyperparams-file", str(cfg.HYPERPARAMS_DIR / "sac_lookahead.yml"), "--trials", "1",
+        "--budget", "64", "--eval-every", "64", "--n-eval-episodes", "1", "--best-out", str(best), "--hyperparams",
+        "learning_starts=32", "batch_size=16", "buffer_size=500", "policy_kwargs.net_arch=[16]", shaping,
+    ]  # fmt: skip
+    assert tune.main(argv) == 0
+    rows = list(csv.DictReader(open(tmp_path / "runs" / "tune" / "sac_lookahead_MCAWaypoint-v0" / "trials.csv", encoding="utf-8")))
+    assert len(rows) == 1 and rows[0]["state"] == "COMPLETE"
+    text = best.read_text(encoding="utf-8")
+    assert "--hyperparams-file " in text and "sac_lookahead.yml's blocks with the tuned values" in text
+    params = cfg.load_hyperparams("sac", "MCAWaypoint-v0", best)
+    assert params["policy_kwargs"]["features_extractor_class"] == "navigation_lookahead"
+    assert params["train_env_kwargs"] == {"final_leg_starts": 0.5, "e_dis": 1.0} and params["final_leg_progress"] == "best"
+    assert params["approach_shaping"] == {"weight": 10.0, "scale": 1.0, "final_heading_weight": 1.0}  # the override replaces the draw
+    assert params["train_freq"] == params["gradient_steps"] in (1, 4, 8)  # sampled
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--hyperparams-file", "no_such.yml"], "no_such.yml"),
+        (["--lookahead-backend", "fortran"], "backend must be one of"),
+    ],
+)
+def test_a_bad_base_file_or_backend_is_one_clear_error(tmp_path, extra, message) -> None:
+    with pytest.raises(SystemExit, match=message):
+        tune.main(["--study-dir", str(tmp_path / "study"), *extra])
+    assert not (tmp_path / "study").exists()

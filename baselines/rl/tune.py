@@ -15,6 +15,13 @@ trial's hyperparameters as a YAML file usable with ``python -m baselines.rl.trai
 copy of the table beside it (``<algo>_<env>.trials.csv``).
 
     python -m baselines.rl.tune --algo ppo --env MCAWaypoint-v0 --trials 20 --budget 200000
+    python -m baselines.rl.tune --algo sac --hyperparams-file baselines/rl/hyperparams/sac_lookahead.yml \
+        --lookahead-backend numba --hyperparams 'approach_shaping={weight: 10.0, scale: 1.0, final_heading_weight: 1.0}'
+
+With ``--hyperparams-file`` the trials start from that YAML instead, and the defaults of
+``--study-dir`` and ``--best-out`` take its name (``runs/tune/sac_lookahead_<env>``,
+``hyperparams/tuned/sac_lookahead_<env>.yml``). Fixed ``--hyperparams`` keep a sampled key at the
+file's value (above: the recipe's shaping, which ``sample_sac`` would otherwise draw).
 
 Needs the ``tune`` extra (``pip install -e .[tune]``: optuna).
 """
@@ -159,7 +166,7 @@ def make_objective(args: argparse.Namespace) -> Callable[[Any], float]:
     """The trial function: sample, train ``--budget`` steps, report the validation score every ``--eval-every``."""
     import optuna
 
-    base = cfg.load_hyperparams(args.algo, args.env)
+    base = cfg.load_hyperparams(args.algo, args.env, args.hyperparams_file)
 
     def objective(trial: Any) -> float:
         params = cfg.merge(copy.deepcopy(base), SAMPLERS[args.algo](trial))
@@ -208,15 +215,17 @@ def best_yaml(study: Any, algo: str, env_id: str, args: argparse.Namespace) -> s
     from optuna.trial import FixedTrial
 
     best = study.best_trial
-    params = cfg.merge(cfg.load_hyperparams(algo, env_id), SAMPLERS[algo](FixedTrial(best.params)))
+    params = cfg.merge(cfg.load_hyperparams(algo, env_id, args.hyperparams_file), SAMPLERS[algo](FixedTrial(best.params)))
     params = cfg.apply_overrides(params, args.hyperparams)
     fixed = " ".join(args.hyperparams) or "none"
+    base = f"{Path(args.hyperparams_file).name}'s" if args.hyperparams_file else f"hyperparams/{algo}.yml's default and {env_id}"
+    source = f" --hyperparams-file {Path(args.hyperparams_file).as_posix()}" if args.hyperparams_file else ""
     header = (
-        f"# Found by python -m baselines.rl.tune --algo {algo} --env {env_id} --trials {args.trials} "
+        f"# Found by python -m baselines.rl.tune --algo {algo} --env {env_id}{source} --trials {args.trials} "
         f"--budget {args.budget} --eval-every {args.eval_every} --n-eval-episodes {args.n_eval_episodes} --seed {args.seed}\n"
         f"# (fixed overrides: {fixed}), on validation layouts only: best trial {best.number}, validation score "
         f"{best.value:.3f} after {best.user_attrs.get('env_steps')} steps; {len(study.trials)} trials in the study.\n"
-        f"# A complete block (hyperparams/{algo}.yml's default and {env_id} blocks with the tuned values):\n"
+        f"# A complete block ({base} blocks with the tuned values):\n"
         f"#   python -m baselines.rl.train --algo {algo} --env {env_id} --hyperparams-file THIS_FILE\n"
     )
     return header + yaml.safe_dump({env_id: params}, sort_keys=True)
@@ -236,6 +245,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--best-out", default=None, help="YAML of the best trial (default: baselines/rl/hyperparams/tuned/<algo>_<env>.yml)")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE", help="fixed overrides applied after sampling (as in train)")
+    p.add_argument("--hyperparams-file", default=None, help="the YAML the trials start from (default: hyperparams/ALGO.yml)")
+    p.add_argument("--lookahead-backend", default="numpy", help="the navigation_lookahead extractor's look-ahead: numpy or numba")
     return p
 
 
@@ -250,11 +261,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise SystemExit("baselines.rl.tune needs optuna: pip install -e '.[tune]'") from exc
     import torch
 
+    from baselines.rl.features import set_lookahead_backend
+
+    try:
+        set_lookahead_backend(args.lookahead_backend)
+        cfg.load_hyperparams(args.algo, args.env, args.hyperparams_file)
+    except (OSError, ValueError) as exc:  # ConfigError is a ValueError
+        raise SystemExit(f"baselines.rl.tune: {exc}") from exc
     torch.set_num_threads(args.torch_threads)
-    study_dir = Path(args.study_dir or Path("runs") / "tune" / f"{args.algo}_{args.env}")
+    stem = Path(args.hyperparams_file).stem if args.hyperparams_file else args.algo
+    study_dir = Path(args.study_dir or Path("runs") / "tune" / f"{stem}_{args.env}")
     study_dir.mkdir(parents=True, exist_ok=True)
     study = optuna.create_study(
-        study_name=f"{args.algo}_{args.env}",
+        study_name=f"{stem}_{args.env}",
         storage=f"sqlite:///{study_dir / 'study.db'}",
         load_if_exists=True,
         direction="maximize",
@@ -270,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not complete:
         print(f"no complete trial yet; see {study_dir / 'trials.csv'}")
         return 1
-    out = Path(args.best_out or HYPERPARAMS_DIR / "tuned" / f"{args.algo}_{args.env}.yml")
+    out = Path(args.best_out or HYPERPARAMS_DIR / "tuned" / f"{stem}_{args.env}.yml")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(best_yaml(study, args.algo, args.env, args), encoding="utf-8")
     write_trials_csv(study, out.with_suffix(".trials.csv"))  # the study's table beside the YAML
