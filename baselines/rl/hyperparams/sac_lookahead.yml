@@ -11,9 +11,11 @@
 # baselines/rl/features.py. The extractor has no parameters, so sharing it between actor and
 # critic (share_features_extractor) changes no gradient; it halves the memo's memory.
 # Budget: 300k steps, twice the `sac` entry's, chosen by cost, not by tuning. On this project's
-# 2-core machines an update of the [400, 300] actor and twin critics on a batch of 256 costs ~30 ms
-# of one core (a 136-wide input; the matrix products are most of it), one update per env step, so
-# 300k steps are ~2.5 h of a core per seed; runs are resumable (--resume --timesteps N to extend).
+# 2-core machines an update (the [400, 300] actor and twin critics, batch 256) costs ~33 ms of one
+# core with these features and ~28 ms without (tuned/sac_MCAWaypoint-v0.yml), at one update per env
+# step: 300k steps are ~1.5 h of an idle core per seed (python -m baselines.rl.bench_throughput
+# --algo sac --n-envs 1 --vec native --hyperparams-file THIS_FILE --lookahead-backend numba
+# --timesteps 2000 --hyperparams learning_starts=1000). Runs are resumable (--resume --timesteps N).
 # Each seed is
 #   python -m baselines.rl.train --env MCAWaypoint-v0 --algo sac --vec native --seed K \
 #       --hyperparams-file baselines/rl/hyperparams/sac_lookahead.yml --run-name MCAWaypoint-v0__sac-lookahead__sK \
