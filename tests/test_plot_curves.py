@@ -80,3 +80,38 @@ def test_formation_runs_get_the_formation_error_curve_and_waypoint_runs_do_not(t
     expert = {"episode_success": 1.0, "episode_collision": 0.0, "episode_steering_rate_rms_rad_s": 0.2, "episode_formation_error_rms_m": 0.17}
     pc.plot([c], out, "formation_v0", expert, [], metrics)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_an_axis_spanning_more_than_the_log_span_is_drawn_on_a_log_scale():
+    assert pc.wants_log_axis([1e5, 2e5, 1e7])  # 100x
+    assert not pc.wants_log_axis([1e5, 2e6])  # 20x
+    assert not pc.wants_log_axis([0.0, 5.0, 100.0])  # 20x once the zero is left out
+    assert pc.wants_log_axis([0.0, 1.0, 31.0])
+    assert not pc.wants_log_axis([0.0, -1.0])
+    assert not pc.wants_log_axis([])
+
+
+def test_step_counts_read_as_k_and_m():
+    assert [pc.format_steps(v) for v in (0, 500, 5e4, 1.5e6, 1e7, 2.5e5)] == ["0", "500", "50k", "1.5M", "10M", "250k"]
+
+
+def test_a_wide_step_range_gives_log_x_axes(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    short = pc.method_curve("bc", [_record(1), _record(2)], reps=50)
+    long = pc.method_curve("ppo", [_record(1), _record(2)], reps=50)
+    long.x["cumulative_env_steps"] = long.x["cumulative_env_steps"] * 1e4
+    scales = []
+    real_savefig = matplotlib.figure.Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        scales.extend(ax.get_xscale() for ax in fig.axes)
+        return real_savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    expert = {"episode_success": 1.0, "episode_collision": 0.0, "episode_steering_rate_rms_rad_s": 0.2}
+    pc.plot([short, long], tmp_path / "wide.png", "MCAWaypoint-v0", expert, [])
+    assert scales == ["log"] * 3 + ["linear"] * 3  # env steps (top row) span 1e4; wall time (bottom) 2x
+    scales.clear()
+    pc.plot([short], tmp_path / "narrow.png", "MCAWaypoint-v0", expert, [])
+    assert scales == ["linear"] * 6

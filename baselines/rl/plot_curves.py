@@ -131,6 +131,24 @@ def expert_line(env_id: str, layouts: Sequence[int]) -> dict[str, float]:
     return {key: float(np.mean(got[key])) for key, _ in METRICS}
 
 
+LOG_SPAN = 30.0
+"""An x axis whose positive values span more than this factor is drawn on a log scale (10M-step runs beside 100k-step ones)."""
+
+
+def wants_log_axis(values: Sequence[float], span: float = LOG_SPAN) -> bool:
+    """True when the positive ``values`` span more than ``span`` (largest / smallest); non-positive values are ignored."""
+    positive = [float(v) for v in values if v > 0]
+    return bool(positive) and max(positive) / min(positive) > span
+
+
+def format_steps(value: float) -> str:
+    """An env-step count for a tick label: 500, 50k, 1.5M, 10M."""
+    for scale, suffix in ((1e6, "M"), (1e3, "k")):
+        if abs(value) >= scale:
+            return f"{value / scale:.3g}{suffix}"
+    return f"{value:.3g}"
+
+
 def _runs_by_method(names: Sequence[str]) -> str:
     """``ppo (3 runs), sac (3 runs)`` from run names ``<env>__<method>__s<seed>``."""
     counts: dict[str, int] = defaultdict(int)
@@ -170,15 +188,18 @@ def plot(
                 ax.axhline(expert[ykey], color="black", linestyle="--", linewidth=1, label="analytic MCA (expert" + (f", {max(len(c.layouts) for c in curves)} layouts)" if mixed else ")"))
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
+            if wants_log_axis([v for c in curves for v in c.x[xkey]]):
+                ax.set_xscale("log")
+                ax.set_xlabel(f"{xlabel}, log scale")
             if xkey == "cumulative_env_steps":
-                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:.0f}k"))
+                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: format_steps(v)))
             if ykey in RATES:
                 ax.set_ylim(-0.03, 1.03)
             ax.grid(alpha=0.3)
     axes[0][0].legend(loc="best", fontsize=8)
     n_layouts = "N (in the legend)" if mixed else len(curves[0].layouts)
     fig.suptitle(
-        f"{env_id}: learning curves on the first {n_layouts} validation layouts, all episodes "
+        f"{env_id}: learning curves on the first {n_layouts} validation layouts, all episodes\n"
         "(mean over seeds; 95% stratified-bootstrap CI, seeds resampled per layout, as in the leaderboard)"
     )
     note = (
