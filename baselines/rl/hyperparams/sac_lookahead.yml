@@ -13,9 +13,10 @@
 # Budget: 300k steps, twice the `sac` entry's, chosen by cost, not by tuning. On this project's
 # 2-core machines an update (the [400, 300] actor and twin critics, batch 256) costs ~33 ms of one
 # core with these features and ~28 ms without (tuned/sac_MCAWaypoint-v0.yml), at one update per env
-# step: 300k steps are ~1.5 h of an idle core per seed (python -m baselines.rl.bench_throughput
-# --algo sac --n-envs 1 --vec native --hyperparams-file THIS_FILE --lookahead-backend numba
-# --timesteps 2000 --hyperparams learning_starts=1000). Runs are resumable (--resume --timesteps N).
+# step (python -m baselines.rl.bench_throughput --algo sac --n-envs 1 --vec native --hyperparams-file
+# THIS_FILE --lookahead-backend numba --timesteps 2000 --hyperparams learning_starts=1000): ~29 env
+# steps/s, so 300k steps are ~3 h of an idle core per seed; the runs stepped at 22-26/s, two at a
+# time on the 2 cores (~3.5 h per seed). Runs are resumable (--resume --timesteps N).
 # Each seed is
 #   python -m baselines.rl.train --env MCAWaypoint-v0 --algo sac --vec native --seed K \
 #       --hyperparams-file baselines/rl/hyperparams/sac_lookahead.yml --run-name MCAWaypoint-v0__sac-lookahead__sK \
