@@ -16,6 +16,10 @@ and times with ``time.perf_counter``:
 - ``train``: the algorithm's ``train()`` (gradient steps);
 - ``other``: the rest (policy forward passes during collection, buffers, SB3 bookkeeping).
 
+It also gives the rate **once learning**: the env steps after the first ``train()`` call over the
+time since it. For an off-policy learner that is the training run's rate (one update per
+``train_freq``), where the overall rate also counts the cheap steps before ``learning_starts``.
+
 The machines are shared and noisy: compare figures measured in one run.
 """
 
@@ -69,6 +73,15 @@ def measure(
         _timed(venv, "reset", bucket, "normalize_and_env")
     model = cfg.algo_class(algo)(env=venv, seed=seed, verbose=0, device="cpu", **cfg.algo_kwargs(params, venv.action_space))
     _timed(model, "train", bucket, "train")
+    first_train: dict[str, float] = {}
+    timed_train = model.train
+
+    def train_noting_the_first(*args, **kwargs):
+        if not first_train:
+            first_train.update(step=float(model.num_timesteps), t=time.perf_counter())
+        return timed_train(*args, **kwargs)
+
+    model.train = train_noting_the_first
     profiler = cProfile.Profile() if profile else None
     t0 = time.perf_counter()
     if profiler:
@@ -76,9 +89,12 @@ def measure(
     model.learn(total_timesteps=timesteps, progress_bar=False)
     if profiler:
         profiler.disable()
-    total = time.perf_counter() - t0
+    t_end = time.perf_counter()
+    total = t_end - t0
     venv.close()
     steps = int(model.num_timesteps)
+    learning_steps = steps - int(first_train["step"]) if first_train else 0
+    learning_s = t_end - first_train["t"] if first_train else 0.0
     normalize = bucket["normalize_and_env"] - bucket["env"] if venv is not raw else 0.0
     out = {
         "steps": steps,
@@ -88,6 +104,8 @@ def measure(
         "normalize_s": normalize,
         "train_s": bucket["train"],
         "other_s": total - bucket["env"] - normalize - bucket["train"],
+        "learning_steps": learning_steps,
+        "learning_steps_per_s": learning_steps / learning_s if learning_s > 0 else float("nan"),
     }
     if profiler:
         text = io.StringIO()
@@ -119,6 +137,7 @@ def main(argv=None) -> None:
         f"{args.hyperparams_file or 'shipped hyperparameters'}, look-ahead {args.lookahead_backend}"
     )
     print(f"  {r['steps']} steps in {total:.1f} s: {r['steps_per_s']:.0f} env-steps/s")
+    print(f"  once learning (the last {r['learning_steps']} steps, from the first train()): {r['learning_steps_per_s']:.0f} env-steps/s")
     for key in ("env", "normalize", "train", "other"):
         print(f"  {key:<10} {r[key + '_s']:7.1f} s  {100 * r[key + '_s'] / total:5.1f} %")
     if "profile" in r:
