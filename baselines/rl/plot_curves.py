@@ -17,7 +17,8 @@ one (seeds, layouts) matrix; its x position is the seeds' mean. A method with on
 is one point with its CI. Runs without a per-round history (the shipped PPO and SAC
 checkpoints keep only their best validation score) are named in the figure's footnote.
 The analytic MCA on the same validation layouts is drawn as a horizontal line (``--no-expert``
-leaves it out).
+leaves it out). An x axis whose values span more than :data:`LOG_SPAN` (a 10M-step run beside
+100k-step ones) is drawn on a log scale, so the short runs are not squeezed into its first tick.
 """
 
 from __future__ import annotations
