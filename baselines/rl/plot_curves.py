@@ -187,11 +187,11 @@ def plot(
                     ax.errorbar(c.x[xkey], c.y[ykey], yerr=[c.y[ykey] - c.low[ykey], c.high[ykey] - c.y[ykey]], color=color, capsize=4)
             if expert is not None:
                 ax.axhline(expert[ykey], color="black", linestyle="--", linewidth=1, label="analytic MCA (expert" + (f", {max(len(c.layouts) for c in curves)} layouts)" if mixed else ")"))
-            ax.set_xlabel(xlabel)
-            ax.set_ylabel(ylabel)
-            if wants_log_axis([v for c in curves for v in c.x[xkey]]):
+            log_x = wants_log_axis([v for c in curves for v in c.x[xkey]])
+            if log_x:
                 ax.set_xscale("log")
-                ax.set_xlabel(f"{xlabel}, log scale")
+            ax.set_xlabel(f"{xlabel}, log scale" if log_x else xlabel)
+            ax.set_ylabel(ylabel)
             if xkey == "cumulative_env_steps":
                 ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: format_steps(v)))
             if ykey in RATES:
