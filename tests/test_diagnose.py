@@ -8,16 +8,28 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from baselines.rl.diagnose import below_full_share, collision_profile, contact_geometry, diagnose, main, outcome
+import torch
+
+from baselines.rl.diagnose import (
+    _RecordingSource,
+    below_full_share,
+    collision_profile,
+    contact_geometry,
+    critic_speed_preference,
+    diagnose,
+    main,
+    outcome,
+    speed_profile,
+)
 from mca_gym.evaluation.recording import EpisodeTrace
 
 SPEED_COMMANDS = [1.0] * 10 + [0.5, 1.0, 1.2, -0.5, 1.0, 1.0, 0.995, 0.2, 1.0, 1.0]
 
 
-def _trace(commands=SPEED_COMMANDS, contact_steps=(17, 18), success=False) -> EpisodeTrace:
+def _trace(commands=SPEED_COMMANDS, contact_steps=(17, 18), success=False, speed=None) -> EpisodeTrace:
     n = len(commands)
     rows = np.zeros(n + 1)
-    speed = np.linspace(0.0, 2.0, n + 1)
+    speed = np.linspace(0.0, 2.0, n + 1) if speed is None else np.asarray(speed, dtype=float)
     collision = np.zeros(n, dtype=bool)
     collision[list(contact_steps)] = True
     return EpisodeTrace(
@@ -68,6 +80,99 @@ def test_reference_report_on_one_validation_layout():
     assert report["outcomes"] == {"success": 1, "collision": 0, "timeout": 0}
     assert report["collisions"] == [] and report["action_std"] is None
     assert 0.0 < report["below_full_share"] < 1.0  # the MCA brakes into each waypoint
+    assert 1.0 < report["speed"]["mean_speed_mps"] < 2.0 and report["speed"]["stopped_share"] < 0.05
+    assert list(report["speed"]["by_outcome"]) == ["success"] and report["critic_speed_preference"] is None
+
+
+def test_speed_profile_by_hand():
+    # the states acted in are speed[:-1]: 0.0, 0.05, 1.0, 2.0 (mean 0.7625, two below 0.1 m/s) and
+    # 0.5, 0.5 (mean 0.5, none stopped); together 4.05 / 6 and 2 of 6 stopped
+    crawl = _trace(commands=[0.0] * 4, contact_steps=(3,), speed=[0.0, 0.05, 1.0, 2.0, 9.0])
+    done = _trace(commands=[1.0] * 2, contact_steps=(), success=True, speed=[0.5, 0.5, 9.0])
+    profile = speed_profile([crawl, done])
+    assert profile["mean_speed_mps"] == pytest.approx(4.05 / 6) and profile["stopped_share"] == pytest.approx(2 / 6)
+    assert profile["by_outcome"]["collision"] == {"episodes": 1, "mean_speed_mps": pytest.approx(0.7625), "stopped_share": 0.5}
+    assert profile["by_outcome"]["success"] == {"episodes": 1, "mean_speed_mps": pytest.approx(0.5), "stopped_share": 0.0}
+    assert "timeout" not in profile["by_outcome"]
+
+
+class _StubCritic(torch.nn.Module):
+    """Two heads: Q = -(a_speed - s_0)^2 and Q + 1, so the minimum is Q."""
+
+    def forward(self, obs, actions):
+        q = -((actions[:, :1] - obs[:, :1]) ** 2)
+        return q + 1.0, q
+
+
+class _StubModel:
+    """An off-policy-shaped model whose actor always commands speed 0.5, steering 0.1."""
+
+    def __init__(self):
+        self.policy = SimpleNamespace(critic=_StubCritic(), actor=object(), scale_action=lambda a: a)
+
+    def predict(self, obs, deterministic=False):
+        return np.tile([0.5, 0.1], (len(obs), 1)), None
+
+
+def test_critic_speed_preference_by_hand():
+    # s_0 = -1: Q(a*) = -2.25; on the grid (-1, 0, 1): 0, -1, -4 -> gaps +2.25, +1.25, -1.75, best -1
+    # s_0 = +1: Q(a*) = -0.25; on the grid: -4, -1, 0 -> gaps -3.75, -0.75, +0.25, best +1
+    obs = np.array([[-1.0, 7.0], [1.0, 7.0]])
+    for chunk in (4096, 1):
+        probe = critic_speed_preference(_StubModel(), obs, grid=(-1.0, 0.0, 1.0), chunk=chunk)
+        assert probe["states"] == 2 and probe["grid"] == [-1.0, 0.0, 1.0]
+        assert probe["mean_gap"] == pytest.approx([-0.75, 0.25, -0.75])
+        assert probe["argmax_share"] == pytest.approx([0.5, 0.0, 0.5])
+        assert probe["actor_mean_command"] == pytest.approx(0.5) and probe["actor_braking_share"] == 0.0
+        assert probe["median_q"] == pytest.approx(-1.25)
+
+
+@pytest.mark.parametrize(
+    "model, obs, grid, match",
+    [
+        (SimpleNamespace(policy=SimpleNamespace(actor=object())), np.zeros((2, 2)), (0.0,), "model must be an off-policy"),
+        (_StubModel(), np.zeros((0, 2)), (0.0,), "observations must be a non-empty"),
+        (_StubModel(), np.zeros(3), (0.0,), "observations must be a non-empty"),
+        (_StubModel(), np.zeros((2, 2)), (0.0, 1.5), "grid must be speed commands"),
+        (_StubModel(), np.zeros((2, 2)), (), "grid must be speed commands"),
+    ],
+)
+def test_critic_speed_preference_bad_input_is_one_clear_error(model, obs, grid, match):
+    with pytest.raises(ValueError, match=match):
+        critic_speed_preference(model, obs, grid=grid)
+
+
+def test_recording_source_keeps_the_observation_the_model_reads():
+    calls = []
+
+    class Policy:
+        vecnormalize = SimpleNamespace(normalize_obs=lambda o: 2.0 * np.asarray(o))
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=False):
+            calls.append(np.asarray(observation))
+            return np.zeros(2), None
+
+    source = _RecordingSource(SimpleNamespace(build=lambda env: Policy(), observation_format="flat"))
+    policy = source.build(env=None)
+    policy.predict(np.array([1.0, 3.0]), deterministic=True)
+    assert source.observation_format == "flat"  # everything else is the wrapped source's
+    np.testing.assert_allclose(source.observations[0], [2.0, 6.0])  # normalized, as the model sees it
+    np.testing.assert_allclose(calls[0], [1.0, 3.0])  # the policy still gets the raw one
+
+
+def test_shipped_sac_report_probes_its_critic():
+    """Every state of the episode is probed, as the model reads it (the run's VecNormalize applied)."""
+    from mca_gym.leaderboard.runners import waypoint_episode
+    from mca_gym.leaderboard.specs import parse_spec, policy_source
+
+    spec = "sb3:sac:baselines/rl/checkpoints/MCAWaypoint-v0__sac__s1/model.zip"
+    report = diagnose("MCAWaypoint-v0", spec, [1000000])
+    with waypoint_episode("MCAWaypoint-v0", policy_source(parse_spec(spec, "baselines.mca_analytic:MCAPolicy")), 1000000) as env:
+        steps = len(env.trace.action)
+    probe = report["critic_speed_preference"]
+    assert probe["states"] == steps and len(probe["mean_gap"]) == len(probe["grid"]) == 9
+    assert sum(probe["argmax_share"]) == pytest.approx(1.0) and all(math.isfinite(g) for g in probe["mean_gap"])
+    assert -1.0 <= probe["actor_mean_command"] <= 1.0
 
 
 def test_shipped_ppo_navigation_seed_1_hits_at_full_speed(tmp_path):

@@ -1,4 +1,4 @@
-"""How a waypoint policy ends its collisions: the speed it hits an obstacle at, and whether it brakes.
+"""How a waypoint policy ends its episodes: the speed it hits an obstacle at, whether it brakes, whether it crawls.
 
     python -m baselines.rl.diagnose --env MCAWaypoint-v0 --suite validation --episodes 100 \\
         --policy sb3:ppo:baselines/rl/checkpoints/MCAWaypoint-v0__ppo-navigation__s1/model.zip
@@ -17,7 +17,15 @@ leaderboard's episodes (same layouts, deterministic actions) and prints:
   vehicle turned toward the waypoint before it had passed the obstacle);
 - over every step of every episode, the share commanding less than full speed: how often the
   policy brakes or cruises at all;
-- for an SB3 checkpoint, the std of its Gaussian (the bounded one of ``BoundedStdMlpPolicy``).
+- for an SB3 checkpoint, the std of its Gaussian (the bounded one of ``BoundedStdMlpPolicy``);
+- the speed it drives at (:func:`speed_profile`): the mean v over the states it acted in and the
+  share of them with v below :data:`STOPPED_MPS`, over all episodes and per outcome (a policy that
+  times out crawling, or stopped beside an obstacle, shows here);
+- for an off-policy checkpoint (SAC, TD3: a ``critic`` beside the actor), what its critic says of
+  speed (:func:`critic_speed_preference`): on every state of the episodes, Q of the actor's action
+  with the speed command replaced by each value of :data:`SPEED_GRID`, against Q of the actor's
+  own action. A critic that ranks braking best has learned that moving does not pay; an actor that
+  brakes against its critic's ranking has an optimization problem instead.
 
 ``--out FILE`` also writes all of it as JSON. It reads the policy; it never trains or ranks one,
 and it uses the validation layouts by default, like every choice made about a learned entry.
@@ -36,6 +44,12 @@ import numpy as np
 
 FULL_COMMAND = 0.99
 """A speed command at or above this (in the action's [-1, 1] scale) counts as full speed."""
+STOPPED_MPS = 0.1
+"""A state with v below this (m/s, 5% of the nominal v_max) counts as stopped."""
+SPEED_GRID = tuple(np.linspace(-1.0, 1.0, 9).tolist())
+"""Speed commands (the action's [-1, 1] scale) at which :func:`critic_speed_preference` reads Q."""
+BRAKING_COMMAND = -0.9
+"""An actor's speed command at or below this counts as braking (-1 is v = 0)."""
 WINDOW_STEPS = 15
 """Steps before a contact that :func:`collision_profile` looks at (1.5 s at T_s = 0.1 s)."""
 
@@ -148,6 +162,119 @@ def below_full_share(traces: Sequence[Any]) -> float:
     return float(np.mean(commands < FULL_COMMAND)) if commands.size else float("nan")
 
 
+def speed_profile(traces: Sequence[Any]) -> dict[str, Any]:
+    """Mean speed and stopped share of the states the policy acted in, over all ``traces`` and per outcome.
+
+    Each trace contributes its N states before a step (``speed[:-1]``), so a long episode weighs as
+    many steps as it has. Returns ``mean_speed_mps``, ``stopped_share`` (v < :data:`STOPPED_MPS`)
+    and ``by_outcome``: ``{outcome: {"episodes", "mean_speed_mps", "stopped_share"}}`` for the
+    outcomes that occur.
+    """
+
+    def summary(group: Sequence[Any]) -> dict[str, Any]:
+        v = np.concatenate([np.asarray(t.speed, dtype=np.float64)[:-1] for t in group]) if group else np.zeros(0)
+        if v.size == 0:
+            return {"episodes": len(group), "mean_speed_mps": float("nan"), "stopped_share": float("nan")}
+        return {"episodes": len(group), "mean_speed_mps": float(v.mean()), "stopped_share": float(np.mean(v < STOPPED_MPS))}
+
+    everything = summary(traces)
+    by_outcome = {}
+    for name in ("success", "collision", "timeout"):
+        group = [t for t in traces if outcome(t) == name]
+        if group:
+            by_outcome[name] = summary(group)
+    return {"mean_speed_mps": everything["mean_speed_mps"], "stopped_share": everything["stopped_share"], "by_outcome": by_outcome}
+
+
+def has_critic(model: Any) -> bool:
+    """Whether an SB3 model is an off-policy actor-critic (SAC, TD3) whose ``policy.critic`` reads (obs, action)."""
+    policy = getattr(model, "policy", None)
+    return policy is not None and hasattr(policy, "critic") and hasattr(policy, "actor")
+
+
+def critic_speed_preference(
+    model: Any, observations: np.ndarray, grid: Sequence[float] = SPEED_GRID, chunk: int = 4096
+) -> dict[str, Any]:
+    """What an off-policy critic says of the speed command on ``observations`` (as the model reads them).
+
+    For each state s, a* = the actor's deterministic action (``model.predict``) and, for each c of
+    ``grid``, a_c = a* with its speed entry (0) set to c, the steering kept; Q is the minimum over
+    the critic's heads (the value SAC and TD3 bootstrap on). Returns ``states``, ``grid``,
+    ``mean_gap`` (per c, the mean over states of Q(s, a_c) - Q(s, a*)), ``argmax_share`` (per c,
+    the share of states where a_c has the largest Q of the grid), ``actor_mean_command`` and
+    ``actor_braking_share`` (the share of a* with a speed command <= :data:`BRAKING_COMMAND`),
+    and ``median_q`` (of Q(s, a*)). ValueError when the model has no critic or there are no states.
+    """
+    import torch
+
+    if not has_critic(model):
+        raise ValueError(f"model must be an off-policy SB3 model with a critic (SAC, TD3), got {type(model).__name__}")
+    obs = np.asarray(observations, dtype=np.float32)
+    if obs.ndim != 2 or len(obs) == 0:
+        raise ValueError(f"observations must be a non-empty (states, features) array, got shape {obs.shape}")
+    grid = [float(c) for c in grid]
+    if not grid or any(not -1.0 <= c <= 1.0 for c in grid):
+        raise ValueError(f"grid must be speed commands in [-1, 1], got {grid}")
+    policy = model.policy
+    gaps, best, q_star, commands = [], [], [], []
+    with torch.no_grad():
+        for start in range(0, len(obs), chunk):
+            batch = obs[start : start + chunk]
+            actions, _ = model.predict(batch, deterministic=True)
+            scaled = np.asarray(policy.scale_action(np.asarray(actions)), dtype=np.float32)
+            obs_t = torch.as_tensor(batch)
+
+            def q_of(a: np.ndarray) -> np.ndarray:
+                heads = policy.critic(obs_t, torch.as_tensor(a))
+                return torch.min(torch.cat(heads, dim=1), dim=1).values.cpu().numpy().astype(np.float64)
+
+            own = q_of(scaled)
+            on_grid = []
+            for c in grid:
+                a = scaled.copy()
+                a[:, 0] = c
+                on_grid.append(q_of(a))
+            table = np.stack(on_grid, axis=1)
+            gaps.append(table - own[:, None])
+            best.append(table.argmax(axis=1))
+            q_star.append(own)
+            commands.append(scaled[:, 0].astype(np.float64))
+    gap, argmax, command = np.concatenate(gaps), np.concatenate(best), np.concatenate(commands)
+    return {
+        "states": int(len(obs)),
+        "grid": grid,
+        "mean_gap": [float(g) for g in gap.mean(axis=0)],
+        "argmax_share": [float(v) for v in np.bincount(argmax, minlength=len(grid)) / len(argmax)],
+        "actor_mean_command": float(command.mean()),
+        "actor_braking_share": float(np.mean(command <= BRAKING_COMMAND)),
+        "median_q": float(np.median(np.concatenate(q_star))),
+    }
+
+
+class _RecordingSource:
+    """A :class:`~mca_gym.leaderboard.specs.PolicySource` whose built policies keep each observation, as the model reads it."""
+
+    def __init__(self, source: Any) -> None:
+        self._source = source
+        self.observations: list[np.ndarray] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._source, name)
+
+    def build(self, env: Any) -> Any:
+        policy = self._source.build(env)
+        normalizer = getattr(policy, "vecnormalize", None)
+        kept = self.observations
+
+        class Recording:
+            def predict(self, observation, state=None, episode_start=None, deterministic=False):
+                seen = normalizer.normalize_obs(observation) if normalizer is not None else observation
+                kept.append(np.array(seen, dtype=np.float32, copy=True))
+                return policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
+
+        return Recording()
+
+
 def action_std(source: Any) -> list[float] | None:
     """The Gaussian's std per action dimension of an SB3 checkpoint's policy; None for others."""
     policy = getattr(source.model, "policy", None)
@@ -167,6 +294,9 @@ def diagnose(env_id: str, spec_text: str, seeds: Sequence[int], window: int = WI
     if runner.name != "waypoint":
         raise ValueError(f"env must be an MCAWaypoint id, got {env_id!r}")
     source = policy_source(parse_spec(spec_text, runner.reference))
+    probe = has_critic(source.model)
+    if probe:
+        source = _RecordingSource(source)
     traces, collisions = [], []
     for seed in seeds:
         with waypoint_episode(env_id, source, int(seed)) as env:
@@ -187,6 +317,8 @@ def diagnose(env_id: str, spec_text: str, seeds: Sequence[int], window: int = WI
         "cut_corners": sum(c["contact"]["side"] and c["contact"]["waypoint_same_side"] for c in collisions),
         "below_full_share": below_full_share(traces),
         "action_std": action_std(source),
+        "speed": speed_profile(traces),
+        "critic_speed_preference": critic_speed_preference(source.model, np.stack(source.observations)) if probe else None,
     }
 
 
@@ -199,6 +331,27 @@ def format_report(report: dict[str, Any]) -> str:
         f"  steps commanding below full speed: {100 * report['below_full_share']:.1f}%"
         + (f"; action std {report['action_std']}" if report["action_std"] is not None else ""),
     ]
+    speed = report["speed"]
+    plural = {"success": "successes", "collision": "collisions", "timeout": "timeouts"}
+    per = "; ".join(
+        f"{plural[name]} {g['mean_speed_mps']:.2f} m/s, {100 * g['stopped_share']:.0f}%" for name, g in speed["by_outcome"].items()
+    )
+    lines.append(
+        f"  mean speed {speed['mean_speed_mps']:.2f} m/s, stopped (v < {STOPPED_MPS} m/s) on "
+        f"{100 * speed['stopped_share']:.1f}% of steps ({per})"
+    )
+    critic = report.get("critic_speed_preference")
+    if critic is not None:
+        lines.append(
+            f"  critic on {critic['states']} states, actor's steering held; speed command "
+            + " ".join(f"{c:+.2f}" for c in critic["grid"])
+        )
+        lines.append("    mean Q - Q(actor): " + " ".join(f"{g:+.2f}" for g in critic["mean_gap"]))
+        lines.append("    best in share:     " + " ".join(f"{v:5.2f}" for v in critic["argmax_share"]))
+        lines.append(
+            f"    actor's speed command mean {critic['actor_mean_command']:+.2f}, braking (<= {BRAKING_COMMAND}) "
+            f"in {100 * critic['actor_braking_share']:.0f}% of states; median Q(actor) {critic['median_q']:.1f}"
+        )
     if report["collisions"]:
         lines.append(
             f"  contacts on the side (> {SIDE_CONTACT_DEG:.0f} deg off the heading): {report['side_contacts']}; "
