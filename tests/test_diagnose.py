@@ -19,6 +19,8 @@ from baselines.rl.diagnose import (
     diagnose,
     main,
     outcome,
+    read_replay_buffer,
+    replay_speed_risk,
     speed_profile,
 )
 from mca_gym.evaluation.recording import EpisodeTrace
@@ -250,3 +252,72 @@ def test_contact_geometry_ranks_as_the_sensor_and_finds_walls_by_hand():
     g = contact_geometry(_stub_env(0.0, 0.0, 0.0, [hidden], walls=[((0.9, -5.0), (0.9, 5.0))]))
     assert g["kind"] == "wall" and g["rank"] is None
     assert g["gap_m"] == pytest.approx(0.9 - 1.2) and g["bearing_deg"] == pytest.approx(0.0) and not g["side"]
+
+
+def test_replay_speed_risk_by_hand():
+    # two episodes: t 0-3 ends in a collision at t 3 (done, no timeout, reward -50); t 4-6 ends in a
+    # success at t 6 (reward +10); t 7-8 have no end yet. Horizon 3: t 1, 2, 3 are followed by the
+    # collision (3 - t < 3), t 0 is not (3 steps before it).
+    speeds = [0.05, 0.05, 2.0, 2.0, 0.05, 2.0, 2.0, 2.0, 0.05]
+    rewards = [0, 0, 0, -50.0, 0, 0, 10.0, 0, 0]
+    dones = [0, 0, 0, 1, 0, 0, 1, 0, 0]
+    risk = replay_speed_risk(speeds, rewards, dones, np.zeros(9), horizon=3, bands=(0.0, 0.1, 5.0))
+    assert risk["transitions"] == 9 and risk["collisions"] == 1 and risk["horizon"] == 3
+    stopped, moving = risk["bands"]
+    assert stopped == {"low": 0.0, "high": 0.1, "share": pytest.approx(4 / 9), "collision_soon": pytest.approx(1 / 4)}
+    assert moving["share"] == pytest.approx(5 / 9) and moving["collision_soon"] == pytest.approx(2 / 5)
+    # a truncation with a negative reward is not a collision
+    assert replay_speed_risk(speeds, rewards, dones, [0, 0, 0, 1, 0, 0, 0, 0, 0], horizon=3)["collisions"] == 0
+    empty = replay_speed_risk(speeds, rewards, dones, np.zeros(9), bands=(3.0, 4.0))["bands"][0]
+    assert empty["share"] == 0.0 and math.isnan(empty["collision_soon"])
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"speeds": [1.0, 2.0]}, "must be non-empty and of one length"),
+        ({"speeds": [], "rewards": [], "dones": [], "timeouts": []}, "must be non-empty and of one length"),
+        ({"horizon": 0}, "horizon must be a positive integer"),
+        ({"horizon": 2.5}, "horizon must be a positive integer"),
+        ({"bands": (1.0,)}, "bands must be at least two increasing"),
+        ({"bands": (0.0, 1.0, 1.0)}, "bands must be at least two increasing"),
+    ],
+)
+def test_replay_speed_risk_bad_input_is_one_clear_error(kwargs, match):
+    args = {"speeds": [1.0], "rewards": [0.0], "dones": [0.0], "timeouts": [0.0], **kwargs}
+    with pytest.raises(ValueError, match=match):
+        replay_speed_risk(**args)
+
+
+def test_read_replay_buffer_puts_a_wrapped_ring_oldest_first(tmp_path):
+    import pickle
+
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    obs_space = spaces.Box(-10.0, 10.0, (3,), np.float32)
+    buffer = ReplayBuffer(4, obs_space, spaces.Box(-1.0, 1.0, (2,), np.float32), device="cpu", n_envs=1)
+    for k in range(6):  # 6 adds into 4 slots: the buffer keeps k = 2..5, and pos wraps to 2
+        obs = np.array([[float(k), 0.0, 0.0]], dtype=np.float32)
+        buffer.add(obs, obs, np.zeros((1, 2)), np.array([-k]), np.array([k == 5]), [{"TimeLimit.truncated": False}])
+    path = tmp_path / "replay_buffer.pkl"
+    path.write_bytes(pickle.dumps(buffer))
+    data = read_replay_buffer(path)
+    np.testing.assert_array_equal(data["speeds"], [2.0, 3.0, 4.0, 5.0])
+    np.testing.assert_array_equal(data["rewards"], [-2.0, -3.0, -4.0, -5.0])
+    np.testing.assert_array_equal(data["dones"], [0.0, 0.0, 0.0, 1.0])
+    two = ReplayBuffer(4, obs_space, spaces.Box(-1.0, 1.0, (2,), np.float32), device="cpu", n_envs=2)
+    path.write_bytes(pickle.dumps(two))
+    with pytest.raises(ValueError, match="must be of one env"):
+        read_replay_buffer(path)
+    out = tmp_path / "risk.json"
+    one = tmp_path / "one.pkl"
+    one.write_bytes(pickle.dumps(buffer))
+    assert main(["--replay-buffer", str(one), "--out", str(out)]) == 0  # no --policy needed
+    assert '"collisions": 1' in out.read_text()
+
+
+def test_cli_needs_a_policy_or_a_replay_buffer(capsys):
+    with pytest.raises(SystemExit):
+        main([])
+    assert "give at least one --policy or --replay-buffer" in capsys.readouterr().err

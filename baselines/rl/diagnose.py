@@ -25,7 +25,10 @@ leaderboard's episodes (same layouts, deterministic actions) and prints:
   speed (:func:`critic_speed_preference`): on every state of the episodes, Q of the actor's action
   with the speed command replaced by each value of :data:`SPEED_GRID`, against Q of the actor's
   own action. A critic that ranks braking best has learned that moving does not pay; an actor that
-  brakes against its critic's ranking has an optimization problem instead.
+  brakes against its critic's ranking has an optimization problem instead;
+- with ``--replay-buffer FILE`` (a SAC/TD3 run's ``replay_buffer.pkl``, one env), what the
+  learner's own experience says of speed (:func:`replay_speed_risk`): per speed band, its share
+  of the transitions and how often they were followed by a collision within ``--horizon`` steps.
 
 ``--out FILE`` also writes all of it as JSON. It reads the policy; it never trains or ranks one,
 and it uses the validation layouts by default, like every choice made about a learned entry.
@@ -251,6 +254,97 @@ def critic_speed_preference(
     }
 
 
+SPEED_BANDS = (0.0, 0.1, 0.5, 1.0, 1.5, float("inf"))
+"""Edges (m/s) of the speed bands of :func:`replay_speed_risk`; the first band is 'stopped'."""
+HORIZON_STEPS = 30
+"""Steps after a transition within which :func:`replay_speed_risk` counts a collision (3 s)."""
+
+
+def replay_speed_risk(
+    speeds: np.ndarray,
+    rewards: np.ndarray,
+    dones: np.ndarray,
+    timeouts: np.ndarray,
+    horizon: int = HORIZON_STEPS,
+    bands: Sequence[float] = SPEED_BANDS,
+) -> dict[str, Any]:
+    """Per speed band, the share of transitions and how many of them a collision followed within ``horizon`` steps.
+
+    The arrays are one env's transitions in time order (oldest first): the speed v (m/s) of the
+    state each started from, its reward, and its done and timeout flags. A collision is a done
+    step that is not a timeout and has a negative reward (the env's terminal steps are a success,
+    paid positively, or a contact); the transition at t counts as followed by one when the first
+    done step e >= t of its episode is a collision with e - t < ``horizon``. The last transitions,
+    after the last done step, have no outcome yet and count as not followed. Returns
+    ``transitions``, ``collisions``, ``horizon`` and ``bands``: a list of ``{"low", "high",
+    "share", "collision_soon"}`` (``collision_soon`` NaN for an empty band).
+    """
+    v = np.asarray(speeds, dtype=np.float64).reshape(-1)
+    r = np.asarray(rewards, dtype=np.float64).reshape(-1)
+    d = np.asarray(dones, dtype=bool).reshape(-1)
+    to = np.asarray(timeouts, dtype=bool).reshape(-1)
+    if not (len(v) == len(r) == len(d) == len(to)) or len(v) == 0:
+        raise ValueError(f"speeds, rewards, dones and timeouts must be non-empty and of one length, got {len(v)}, {len(r)}, {len(d)}, {len(to)}")
+    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+        raise ValueError(f"horizon must be a positive integer (steps), got {horizon!r}")
+    edges = [float(b) for b in bands]
+    if len(edges) < 2 or any(b >= a for a, b in zip(edges[1:], edges[:-1])):
+        raise ValueError(f"bands must be at least two increasing speed edges, got {edges}")
+    collided = d & ~to & (r < 0.0)
+    ends = np.flatnonzero(d)
+    t = np.arange(len(v))
+    soon = np.zeros(len(v), dtype=bool)
+    if len(ends):
+        k = np.searchsorted(ends, t)  # the first done step at or after t
+        end = ends[np.minimum(k, len(ends) - 1)]
+        soon = (k < len(ends)) & collided[end] & (end - t < horizon)
+    out = []
+    for low, high in zip(edges[:-1], edges[1:]):
+        m = (v >= low) & (v < high)
+        out.append({
+            "low": low, "high": high, "share": float(m.mean()),
+            "collision_soon": float(soon[m].mean()) if m.any() else float("nan"),
+        })
+    return {"transitions": int(len(v)), "collisions": int(collided.sum()), "horizon": horizon, "bands": out}
+
+
+def read_replay_buffer(path: str | Path) -> dict[str, np.ndarray]:
+    """Speeds, rewards, dones and timeouts of an SB3 replay buffer's pickle (one env, flat observations), oldest first.
+
+    SB3 stores the unnormalized observation, so the speed is the flat observation's first column
+    (the ego row's v). ValueError for a buffer of several envs or of dict observations.
+    """
+    import pickle
+
+    with open(path, "rb") as f:
+        buffer = pickle.load(f)
+    observations = getattr(buffer, "observations", None)
+    if not isinstance(observations, np.ndarray) or observations.ndim != 3:
+        raise ValueError(f"replay buffer {path} must hold flat observations (a ReplayBuffer), got {type(buffer).__name__}")
+    if observations.shape[1] != 1:
+        raise ValueError(f"replay buffer {path} must be of one env, got {observations.shape[1]}")
+    n = buffer.buffer_size if buffer.full else buffer.pos
+    order = np.roll(np.arange(n), -buffer.pos) if buffer.full else np.arange(n)  # oldest first
+    timeouts = getattr(buffer, "timeouts", np.zeros_like(buffer.dones))
+    return {
+        "speeds": observations[order, 0, 0],
+        "rewards": buffer.rewards[order, 0],
+        "dones": buffer.dones[order, 0],
+        "timeouts": timeouts[order, 0],
+    }
+
+
+def format_replay_risk(path: str, risk: dict[str, Any]) -> str:
+    """The printed form of :func:`replay_speed_risk`."""
+    lines = [f"replay buffer {path}: {risk['transitions']} transitions, {risk['collisions']} collisions"]
+    for band in risk["bands"]:
+        lines.append(
+            f"  v in [{band['low']:.1f}, {band['high']:.1f}) m/s: {100 * band['share']:5.1f}% of transitions, "
+            f"a collision within {risk['horizon']} steps after {100 * band['collision_soon']:4.1f}%"
+        )
+    return "\n".join(lines)
+
+
 class _RecordingSource:
     """A :class:`~mca_gym.leaderboard.specs.PolicySource` whose built policies keep each observation, as the model reads it."""
 
@@ -374,14 +468,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m baselines.rl.diagnose", description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default="MCAWaypoint-v0", help="an MCAWaypoint env id")
-    parser.add_argument("--policy", action="append", required=True, help="a leaderboard policy spec (repeatable)")
+    parser.add_argument("--policy", action="append", default=[], help="a leaderboard policy spec (repeatable)")
     parser.add_argument("--suite", default="validation", help="layout suite (default validation)")
     parser.add_argument("--episodes", type=int, default=100, help="the suite's first N layouts (default 100)")
     parser.add_argument("--window", type=int, default=WINDOW_STEPS, help=f"steps before a contact (default {WINDOW_STEPS})")
     parser.add_argument("--out", type=Path, help="also write the reports as JSON here")
+    parser.add_argument("--replay-buffer", action="append", default=[], help="a SAC/TD3 replay_buffer.pkl (repeatable)")
+    parser.add_argument("--horizon", type=int, default=HORIZON_STEPS, help=f"steps after a transition (default {HORIZON_STEPS})")
     args = parser.parse_args(argv)
+    if not args.policy and not args.replay_buffer:
+        parser.error("give at least one --policy or --replay-buffer")
     seeds = select_seeds(args.suite, args.episodes)
     reports = []
+    for path in args.replay_buffer:
+        risk = replay_speed_risk(**read_replay_buffer(path), horizon=args.horizon)
+        print(format_replay_risk(path, risk), flush=True)
+        reports.append({"replay_buffer": path, **risk})
     for spec in args.policy:
         report = diagnose(args.env, spec, seeds, args.window)
         print(format_report(report), flush=True)
