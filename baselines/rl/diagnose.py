@@ -57,10 +57,11 @@ WINDOW_STEPS = 15
 """Steps before a contact that :func:`collision_profile` looks at (1.5 s at T_s = 0.1 s)."""
 
 
-def _check_window(window: int) -> int:
-    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
-        raise ValueError(f"window must be a positive integer (steps), got {window!r}")
-    return window
+def _check_steps(value: int, name: str) -> int:
+    """``value`` when it is a positive integer (a count of steps); else ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive integer (steps), got {value!r}")
+    return value
 
 
 def outcome(trace: Any) -> str:
@@ -82,7 +83,7 @@ def collision_profile(trace: Any, window: int = WINDOW_STEPS) -> dict[str, float
     step started from), ``mean_command`` and ``full_share`` (mean speed command and the share at
     >= :data:`FULL_COMMAND` over steps ``step - window + 1 .. step``, fewer at an episode's start).
     """
-    window = _check_window(window)
+    window = _check_steps(window, "window")
     hits = np.flatnonzero(np.asarray(trace.collision, dtype=bool))
     if hits.size == 0:
         return None
@@ -285,8 +286,7 @@ def replay_speed_risk(
     to = np.asarray(timeouts, dtype=bool).reshape(-1)
     if not (len(v) == len(r) == len(d) == len(to)) or len(v) == 0:
         raise ValueError(f"speeds, rewards, dones and timeouts must be non-empty and of one length, got {len(v)}, {len(r)}, {len(d)}, {len(to)}")
-    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-        raise ValueError(f"horizon must be a positive integer (steps), got {horizon!r}")
+    horizon = _check_steps(horizon, "horizon")
     edges = [float(b) for b in bands]
     if len(edges) < 2 or any(b >= a for a, b in zip(edges[1:], edges[:-1])):
         raise ValueError(f"bands must be at least two increasing speed edges, got {edges}")
@@ -383,7 +383,7 @@ def diagnose(env_id: str, spec_text: str, seeds: Sequence[int], window: int = WI
     from mca_gym.leaderboard.runners import runner_for, waypoint_episode
     from mca_gym.leaderboard.specs import parse_spec, policy_source
 
-    window = _check_window(window)
+    window = _check_steps(window, "window")
     runner = runner_for(env_id)
     if runner.name != "waypoint":
         raise ValueError(f"env must be an MCAWaypoint id, got {env_id!r}")
