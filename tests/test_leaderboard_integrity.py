@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -105,6 +106,7 @@ def test_the_fresh_entry_verifies_and_says_it_replayed_everything(fresh, capsys)
     code, out, err = verify(fresh[0], capsys)
     assert code == 0, err
     assert "reproduce exactly" in out and "replayed seeds 2000000-2000002: every episode" in out
+    assert "within the tolerance" not in out  # the same machine, the same bits
 
 
 def test_sampled_verify_names_the_replayed_episodes_and_what_was_only_checked(fresh, capsys):
@@ -143,7 +145,44 @@ def _set(*keys, value):
     return change
 
 
+def _scaled_metric(metric, factor, episode=0):
+    def change(e):
+        e["episodes"][episode]["metrics"][metric] *= factor
+        recompute_aggregates(e)
+
+    return change
+
+
+def _success_flipped(e):
+    m = e["episodes"][0]["metrics"]
+    m["success"] = 1.0 - m["success"]
+    recompute_aggregates(e)
+
+
+def _episode_shortened(e):  # the last step cut off, its duration with it
+    m = e["episodes"][2]["metrics"]
+    m["num_steps"] -= 1.0
+    m["duration_s"] = round(m["duration_s"] - 0.1, 10)
+    recompute_aggregates(e)
+
+
+def _trajectory_shortened(e):
+    path = e["trajectories"][0]["paths"]["ego"]
+    path["x"].pop()
+    path["y"].pop()
+
+
+def _trajectory_moved(e):  # 2 mm: more than one step of the stored rounding (1 mm)
+    e["trajectories"][0]["paths"]["ego"]["x"][5] += 0.002
+
+
 TAMPERINGS = {
+    "a continuous metric moved by a relative 1e-6, aggregates recomputed": (
+        _scaled_metric("path_length_m", 1 + 1e-6), "metric 'path_length_m'"),
+    "success flag flipped, aggregates recomputed": (_success_flipped, "metric 'success'"),
+    "episode shortened by a step, aggregates recomputed": (_episode_shortened, "metric 'num_steps'"),
+    "trajectory shortened": (_trajectory_shortened, "trajectory ego.x has"),
+    "trajectory point moved by 2 mm": (_trajectory_moved, "trajectory ego.x[5]"),
     "extra episode, aggregates recomputed": (_extra_episode, "episodes: not in the suite"),
     "duplicated episode, aggregates recomputed": (_duplicated_episode, "episodes: duplicated"),
     "suite.num_episodes changed": (_set("suite", "num_episodes", value=2), "suite.seeds"),
@@ -166,6 +205,22 @@ def test_a_tampered_entry_fails_verify_with_the_field_named(case, fresh, tmp_pat
     assert code == 1, (out, err)
     assert "verify failed" in err and expected in err, err
     assert "Traceback" not in err
+
+
+def _last_bits_moved(e):
+    """What another CPU's SIMD kernels do: continuous metrics moved by a few ulps, discrete ones kept."""
+    for ep in e["episodes"]:
+        m = ep["metrics"]
+        m["target_line_distance_rms_m"] *= 1 + 4e-16
+        m["lateral_jerk_rms_m_s3"] *= 1 - 2.2e-16
+    recompute_aggregates(e)
+
+
+def test_an_entry_whose_continuous_metrics_moved_in_their_last_bits_verifies_within_the_tolerance(fresh, tmp_path, capsys):
+    code, out, err = verify(tampered(fresh, tmp_path, _last_bits_moved), capsys)
+    assert code == 0, err
+    assert "reproduce within the tolerance (relative 1e-09, absolute 1e-12; discrete outcomes exact; 6 differ" in out, out
+    assert re.search(r"largest relative deviation [1-9](\.\d)?e-16\)", out), out
 
 
 def test_a_recomputed_seeds_hash_is_checked_against_the_suite_definition(fresh, tmp_path, capsys):
@@ -366,7 +421,28 @@ def test_evaluate_says_it_matches_the_shipped_entry(fresh, tmp_path, monkeypatch
     _shipped(tmp_path, monkeypatch, fresh[1])
     code, out, err = _evaluate_fresh_again(tmp_path, capsys)
     assert code == 0, err
-    assert f"matches the shipped entry {tmp_path / 'checkout' / 'leaderboards' / ENV / 'make_policy.json'}: all 3 episodes identical" in out
+    shipped = tmp_path / "checkout" / "leaderboards" / ENV / "make_policy.json"
+    assert out.rstrip().endswith(
+        f"matches the shipped entry {shipped} (3 episodes, within relative 1e-09, absolute 1e-12; discrete outcomes exact): "
+        "every metric value identical, bit for bit"), out
+
+
+def test_evaluate_on_another_cpu_says_it_matches_the_shipped_entry_within_the_tolerance(fresh, tmp_path, monkeypatch, capsys):
+    _shipped(tmp_path, monkeypatch, fresh[1], _last_bits_moved)
+    code, out, err = _evaluate_fresh_again(tmp_path, capsys)
+    assert code == 0, err
+    last = out.rstrip().splitlines()[-1]
+    assert last.startswith("matches the shipped entry") and "(3 episodes, within relative 1e-09, absolute 1e-12; discrete" in last
+    assert re.search(r": 6 of 75 metric values differ in their last bits, largest relative deviation [1-9](\.\d)?e-16$", last), last
+
+
+def test_evaluate_names_the_episodes_and_metrics_that_differ_beyond_the_tolerance(fresh, tmp_path, monkeypatch, capsys):
+    _shipped(tmp_path, monkeypatch, fresh[1], _success_flipped)
+    code, out, err = _evaluate_fresh_again(tmp_path, capsys)
+    assert code == 0, err
+    assert "differs from the shipped entry" in out and "1 of 3 common episodes differ beyond the tolerance" in out, out
+    success = fresh[1]["episodes"][0]["metrics"]["success"]
+    assert f"  run 0, seed 2000000: success {1.0 - success!r} -> {success!r}" in out, out
 
 
 def test_evaluate_prints_how_it_differs_from_the_shipped_entry_and_still_succeeds(fresh, tmp_path, monkeypatch, capsys):
@@ -386,7 +462,7 @@ def test_evaluate_on_part_of_the_suite_compares_the_episodes_played(fresh, tmp_p
     code, out, err = run_main(["evaluate", "--env", ENV, "--policy", f"{HERE}:make_policy", "--episodes", "1",
                                "--workers", "1", "--out", tmp_path / "mine", "--no-progress"], capsys)
     assert code == 0, err
-    assert "matches the shipped entry" in out and "on the 1 seeds played" in out
+    assert "matches the shipped entry" in out and "(the 1 seeds played, 1 episodes; it holds 3" in out, out
 
 
 def test_another_evaluation_under_the_same_name_is_refused_without_force(tmp_path, capsys):

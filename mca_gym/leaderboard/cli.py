@@ -221,6 +221,7 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from mca_gym.leaderboard.tolerance import describe as describe_tolerance
     from mca_gym.leaderboard.verify import seed_ranges, verify_entry
 
     report = verify_entry(
@@ -250,11 +251,19 @@ def _verify(args: argparse.Namespace) -> int:
     else:
         scope = f"{replayed}: every episode of the entry"
     if report.ok:
-        print(f"verified {report.entry}: all {report.numbers} numbers of {what} reproduce exactly; "
+        if report.inexact:
+            how = (f"reproduce within the tolerance ({describe_tolerance()}; {report.inexact} differ in their last "
+                   f"bits, largest relative deviation {report.largest_deviation:.2g})")
+        else:
+            how = "reproduce exactly"
+        if report.rounded:
+            how += f" ({report.rounded} trajectory points rounded to the neighbouring millimetre)"
+        print(f"verified {report.entry}: all {report.numbers} numbers of {what} {how}; "
               "the entry is consistent with its suite, env, policy and aggregates")
         print(scope)
         return 0
-    print(f"verify failed for {report.entry}: {len(report.differences)} of {report.numbers} numbers differ ({what})", file=sys.stderr)
+    print(f"verify failed for {report.entry}: {len(report.differences)} of {report.numbers} numbers differ beyond the "
+          f"tolerance ({describe_tolerance()}; {what})", file=sys.stderr)
     print(scope, file=sys.stderr)
     for line in report.differences[:50]:
         print(f"  {line}", file=sys.stderr)

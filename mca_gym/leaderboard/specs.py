@@ -67,6 +67,20 @@ CLASSICAL = {name: f"baselines.classical:{name}" for name in ("dwa", "apf", "pur
 #: Other named policies (the spec is also the entry's default name) and the factories they stand for.
 ALIASES = {"mca-cognitive": "baselines.mca_analytic.cognitive:mca_cognitive"}
 
+#: Policy specs that need an optional extra: spec -> (the extra, the module it installs).
+NEEDS_EXTRA = {"classical:mpc": ("mpc", "casadi")}
+
+
+def missing_extra(runs: list[dict[str, Any]]) -> str | None:
+    """Why an entry with these ``runs`` cannot be replayed here (a missing extra), or None."""
+    import importlib.util
+
+    for run in runs:
+        extra, module = NEEDS_EXTRA.get(run.get("policy"), (None, None))
+        if module is not None and importlib.util.find_spec(module) is None:
+            return f"{run['policy']} needs {module}: pip install 'mca-gym[{extra}]'"
+    return None
+
 
 @dataclass(frozen=True)
 class PolicySpec:

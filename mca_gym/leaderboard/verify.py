@@ -15,9 +15,12 @@ Three stages, each reported separately:
    their ``aggregation`` are recomputed from the stored episodes with
    :func:`mca_gym.leaderboard.entry.compute_aggregates`; ``evaluation.deterministic`` holds.
 3. **Replay**: the episodes (all, or the first N seeds of every run with ``episodes=N``) are
-   played again and each metric and stored trajectory must come out bit-for-bit equal (after
-   the same JSON round trip). An entry whose seeds or episode list are inconsistent is not
-   replayed; other inconsistencies are reported beside the replay's differences.
+   played again and each metric and stored trajectory must come out the same (after the same
+   JSON round trip): discrete outcomes (success, collision, episode length, switches) exactly,
+   continuous metrics and trajectory points within :mod:`mca_gym.leaderboard.tolerance`,
+   which covers the last-bit differences of other SIMD kernels (another CPU) and nothing
+   more. An entry whose seeds or episode list are inconsistent is not replayed; other
+   inconsistencies are reported beside the replay's differences.
 
 A sampled verify (``episodes=N``) proves the replayed episodes and only the consistency of the
 others; :attr:`VerifyReport.replayed` says which seeds were replayed.
@@ -42,6 +45,8 @@ from mca_gym.leaderboard.parallel import check_backend
 from mca_gym.leaderboard.paths import entry_root
 from mca_gym.leaderboard.runners import runner_for
 from mca_gym.leaderboard.specs import PolicySpec, policy_source
+from mca_gym.leaderboard.tolerance import TRAJECTORY_ATOL, aggregate_close, close, metric_close, relative_deviation
+from mca_gym.leaderboard.tolerance import describe as describe_tolerance
 
 #: Differences listed in full before the rest is counted.
 MAX_LISTED = 20
@@ -61,6 +66,12 @@ class VerifyReport:
     """Seeds replayed (the same for every run); the others were only checked for consistency."""
     numbers: int = 0
     """Numbers compared."""
+    inexact: int = 0
+    """Compared numbers that matched within the tolerance but not bit for bit."""
+    largest_deviation: float = 0.0
+    """Largest relative deviation among those (0.0 when every number matched exactly)."""
+    rounded: int = 0
+    """Trajectory points that came out one step of their stored rounding away (within the tolerance)."""
     differences: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     """Hints on why numbers may differ (package versions) and other remarks."""
@@ -358,7 +369,7 @@ def check_consistency(
         for metric in sorted(set(aggregates) | set(stored)):
             a, b = stored.get(metric), _roundtrip(aggregates.get(metric))
             report.numbers += len(b or {})
-            if a != b:
+            if not aggregate_close(a, b):
                 out.append(f"aggregates: {metric!r} stored {a!r}, recomputed from the stored episodes {b!r}")
         stored_how = _roundtrip(entry["aggregation"])
         for key, value in _roundtrip(aggregation).items():
@@ -414,8 +425,11 @@ def _compare_metrics(where: str, stored: Mapping[str, Any], fresh: Mapping[str, 
             report.differences.append(f"{where}: metric {key!r} is computed but not stored")
             continue
         report.numbers += 1
-        if not _same(stored[key], fresh[key]):
+        if not metric_close(key, stored[key], fresh[key]):
             report.differences.append(f"{where}: metric {key!r} stored {stored[key]!r}, recomputed {fresh[key]!r}")
+        elif not _same(stored[key], fresh[key]):  # within the tolerance, not bit for bit
+            report.inexact += 1
+            report.largest_deviation = max(report.largest_deviation, relative_deviation(stored[key], fresh[key]))
 
 
 def _compare_trajectory(where: str, stored: Mapping[str, Any], fresh: Mapping[str, Any], report: VerifyReport) -> None:
@@ -435,9 +449,11 @@ def _compare_trajectory(where: str, stored: Mapping[str, Any], fresh: Mapping[st
                 report.differences.append(f"{where}: trajectory {name}.{axis} has {len(sa)} stored points, {len(sb)} recomputed")
                 continue
             for i, (u, v) in enumerate(zip(sa, sb)):
-                if u != v:
+                if not close(u, v, atol=TRAJECTORY_ATOL, rtol=0.0):
                     report.differences.append(f"{where}: trajectory {name}.{axis}[{i}] stored {u!r}, recomputed {v!r}")
                     break
+                if u != v:  # rounded the other way, within one step of the rounding
+                    report.rounded += 1
 
 
 def verify_entry(
@@ -509,9 +525,11 @@ def verify_entry(
 def compare_entries(new: Mapping[str, Any], old: Mapping[str, Any], label: str, *, max_lines: int = 8) -> list[str]:
     """Lines saying how ``new``'s numbers compare with those of entry ``old`` (called ``label``).
 
-    Episodes are compared on the (run, seed) pairs both hold, metric by metric (exactly, as
-    in a verify); aggregates only when both hold the same episodes. Never raises on a
-    malformed ``old``: it says so instead.
+    Episodes are compared on the (run, seed) pairs both hold, metric by metric, as a verify
+    compares them (:mod:`mca_gym.leaderboard.tolerance`: discrete outcomes exactly, the rest
+    within the tolerance); aggregates only when both hold the same episodes. An episode that
+    differs beyond the tolerance is named with its metrics. Never raises on a malformed
+    ``old``: it says so instead.
     """
     try:
         new_runs = [run["policy"] for run in new["runs"]]
@@ -523,24 +541,36 @@ def compare_entries(new: Mapping[str, Any], old: Mapping[str, Any], label: str, 
         common = [k for k in a if k in b]
         if not common:
             return [f"not compared with {label}: no episode in common"]
-        differ = [k for k in common if set(a[k]) != set(b[k]) or not all(_same(b[k][m], a[k][m]) for m in a[k])]
+        beyond = {k: _metrics_beyond(b[k], a[k]) for k in common}
+        differ = [k for k in common if beyond[k]]
         same_set = set(a) == set(b)
         per_run = len({s for _, s in common})
         if not differ:
-            if same_set:
-                return [f"matches {label}: all {len(common)} episodes identical"]
-            return [f"matches {label} on the {per_run} seeds played: {len(common)} episodes identical (it holds {len(b)})"]
-        worst = max(_relative_change(b[k].get(m), a[k].get(m)) for k in differ for m in set(a[k]) | set(b[k]))
+            inexact = [
+                relative_deviation(b[k][m], a[k][m]) for k in common for m in a[k] if not _same(b[k][m], a[k][m])
+            ]
+            values = sum(len(a[k]) for k in common)
+            how = (f"{len(inexact)} of {values} metric values differ in their last bits, largest relative "
+                   f"deviation {max(inexact):.2g}" if inexact else "every metric value identical, bit for bit")
+            scope = f"{len(common)} episodes" if same_set else f"the {per_run} seeds played, {len(common)} episodes; it holds {len(b)}"
+            return [f"matches {label} ({scope}, within {describe_tolerance()}): {how}"]
+        worst = max(relative_deviation(b[k].get(m), a[k].get(m)) for k in differ for m in beyond[k])
         lines = [
-            f"differs from {label}: {len(differ)} of {len(common)} common episodes differ "
-            f"(largest relative change of a metric: {worst:.2g})"
+            f"differs from {label}: {len(differ)} of {len(common)} common episodes differ beyond the tolerance "
+            f"({describe_tolerance()}; largest relative change of a metric: {worst:.2g})"
         ]
+        for run, seed in differ[:max_lines]:
+            shown = ", ".join(f"{m} {b[(run, seed)].get(m)!r} -> {a[(run, seed)].get(m)!r}" for m in beyond[(run, seed)][:3])
+            more = len(beyond[(run, seed)]) - 3
+            lines.append(f"  run {run}, seed {seed}: {shown}" + (f" and {more} more metric(s)" if more > 0 else ""))
+        if len(differ) > max_lines:
+            lines.append(f"  ... and {len(differ) - max_lines} more episodes")
         if not same_set:
             return lines + [f"  (aggregates not compared: it holds {len(b)} episodes, this run {len(a)})"]
         changed = []
         for metric in sorted(set(new["aggregates"]) | set(old["aggregates"])):
             x, y = new["aggregates"].get(metric) or {}, old["aggregates"].get(metric) or {}
-            if _roundtrip(x) != _roundtrip(y):
+            if not aggregate_close(_roundtrip(y), _roundtrip(x)):
                 mean, mean_old = _fmt_pair(x.get("mean"), y.get("mean"))
                 iqm, iqm_old = _fmt_pair(x.get("iqm"), y.get("iqm"))
                 changed.append(f"  {metric}: mean {mean} (shipped {mean_old}), IQM {iqm} (shipped {iqm_old})")
@@ -548,6 +578,11 @@ def compare_entries(new: Mapping[str, Any], old: Mapping[str, Any], label: str, 
         return lines + changed[:max_lines] + ([f"  ... and {more} more aggregates differ"] if more > 0 else [])
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
         return [f"not compared with {label}: it is not a well-formed entry ({type(exc).__name__}: {exc})"]
+
+
+def _metrics_beyond(stored: Mapping[str, Any], fresh: Mapping[str, Any]) -> list[str]:
+    """Names of the metrics that differ beyond the tolerance (or are on one side only), sorted."""
+    return sorted(m for m in set(stored) | set(fresh) if m not in stored or m not in fresh or not metric_close(m, stored[m], fresh[m]))
 
 
 def _fmt_pair(new: Any, old: Any) -> tuple[str, str]:
@@ -558,12 +593,3 @@ def _fmt_pair(new: Any, old: Any) -> tuple[str, str]:
 
     short = fmt(new, False), fmt(old, False)
     return (fmt(new, True), fmt(old, True)) if short[0] == short[1] and new != old else short
-
-
-def _relative_change(old: Any, new: Any) -> float:
-    """|new - old| / max(|old|, |new|); 0 when equal, inf when only one is defined."""
-    if old is None or new is None:
-        return 0.0 if old is None and new is None else math.inf
-    if old == new:
-        return 0.0
-    return abs(new - old) / max(abs(old), abs(new))
