@@ -75,6 +75,37 @@ def test_waypoint_geometry_by_hand():
         [0.0, -1.0, -0.5, math.log(3.0)],  # on the right: -pi/2
     ]
     np.testing.assert_allclose(got.numpy(), expected, atol=1e-6)
+    assert got.dtype == torch.float32
+    at_origin = waypoint_geometry(torch.zeros(1, 2, dtype=torch.float64))
+    assert at_origin.tolist() == [[1.0, 0.0, 0.0, 0.0]]  # the bearing of atan2(0, 0) = 0
+
+
+_GEOMETRY_BITS = """
+import sys, numpy as np, torch
+from baselines.rl.features import waypoint_geometry
+rng = np.random.default_rng(7)
+xy = torch.from_numpy(np.concatenate([rng.normal(0, 20, (20000, 2)), rng.normal(0, 0.01, (20000, 2))]).astype(np.float32))
+sys.stdout.write(torch.backends.cpu.get_cpu_capability() + " " + waypoint_geometry(xy).numpy().tobytes().hex())
+"""
+
+
+def test_waypoint_geometry_is_the_same_bit_for_bit_with_torchs_scalar_and_vector_kernels():
+    """40,000 points through torch's scalar (ATEN_CPU_CAPABILITY=default), AVX2 and best kernels: the same bits.
+
+    (The float32 torch.atan2 / cos / sin / log1p this replaced gave other bits with the scalar kernels.)
+    """
+    import os
+    import subprocess
+    import sys
+
+    def run(**env):
+        done = subprocess.run([sys.executable, "-c", _GEOMETRY_BITS], capture_output=True, text=True, check=True,
+                              env={**{k: v for k, v in os.environ.items() if k != "ATEN_CPU_CAPABILITY"}, **env})
+        return done.stdout.split(" ")
+
+    results = dict([run(), run(ATEN_CPU_CAPABILITY="avx2"), run(ATEN_CPU_CAPABILITY="default")])
+    assert "DEFAULT" in results
+    assert len(set(results.values())) == 1, f"waypoint_geometry differs between torch's {sorted(results)} kernels"
 
 
 def test_features_of_an_observation_by_hand(flat_env):

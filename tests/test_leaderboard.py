@@ -203,13 +203,13 @@ def test_verify_fails_on_a_tampered_entry(seeker_entry, tmp_path, capsys):
     _, path = seeker_entry
     data = json.loads(path.read_text())
     stored = data["episodes"][1]["metrics"]["steering_rate_rms_rad_s"]
-    data["episodes"][1]["metrics"]["steering_rate_rms_rad_s"] = stored + 1e-12
+    data["episodes"][1]["metrics"]["steering_rate_rms_rad_s"] = stored * (1 + 1e-6)  # far above the tolerance
     tampered = tmp_path / "tampered.json"
     tampered.write_text(json.dumps(data))
     code, _, err = run_main(["verify", tampered, "--workers", "1", "--no-progress"], capsys)
     assert code == 1
     assert "steering_rate_rms_rad_s" in err and "seed 2000001" in err
-    assert repr(stored + 1e-12) in err and repr(stored) in err
+    assert repr(stored * (1 + 1e-6)) in err and repr(stored) in err
     data = json.loads(path.read_text())
     data["aggregates"]["success"]["mean"] = 0.5
     tampered.write_text(json.dumps(data))

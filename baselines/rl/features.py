@@ -101,11 +101,24 @@ def unit_scales(layout: ObservationLayout, length_scale: float) -> np.ndarray:
 
 
 def waypoint_geometry(xy: torch.Tensor) -> torch.Tensor:
-    """cos, sin of the bearing alpha = atan2(y, x), alpha / pi and log(1 + d) of ego-frame points (..., 2)."""
-    x, y = xy[..., 0], xy[..., 1]
-    alpha = torch.atan2(y, x)
+    """cos, sin of the bearing alpha = atan2(y, x), alpha / pi and log(1 + d) of ego-frame points (..., 2).
+
+    Computed in float64 and returned in ``xy``'s dtype, with cos alpha = x / d and sin alpha =
+    y / d (1 and 0 at d = 0, as atan2(0, 0) = 0): division and square root are correctly
+    rounded, and the two transcendental functions left (atan2, log1p) differ between torch's
+    CPU kernels (scalar ``ATEN_CPU_CAPABILITY=default``, AVX2, AVX-512) by an ulp of float64,
+    which the cast to float32 hides. In float32 they differed by an ulp of float32, and a
+    closed-loop episode then drifted by up to a relative 1e-2 from one CPU to another
+    (:mod:`mca_gym.leaderboard.numerics`).
+    """
+    xy64 = xy.to(torch.float64)
+    x, y = xy64[..., 0], xy64[..., 1]
     d = torch.sqrt(x * x + y * y)
-    return torch.stack((torch.cos(alpha), torch.sin(alpha), alpha / math.pi, torch.log1p(d)), dim=-1)
+    safe = torch.where(d > 0.0, d, torch.ones_like(d))
+    cos = torch.where(d > 0.0, x / safe, torch.ones_like(d))
+    sin = torch.where(d > 0.0, y / safe, torch.zeros_like(d))
+    alpha = torch.atan2(y, x)
+    return torch.stack((cos, sin, alpha / math.pi, torch.log1p(d)), dim=-1).to(xy.dtype)
 
 
 def ellipse_geometry(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
