@@ -214,14 +214,71 @@ def validate(entry: Any, where: str = "entry") -> dict[str, Any]:
     return entry
 
 
+#: Largest entry file read, bytes (the shipped ones are below 0.5 MiB).
+MAX_ENTRY_BYTES = 64 * 2**20
+#: Deepest nesting of arrays and objects read (the schema needs 6).
+MAX_ENTRY_DEPTH = 32
+
+
+class _StrictJSONError(ValueError):
+    """A JSON text that is valid for Python's json module but not strict JSON."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    keys = [k for k, _ in pairs]
+    if len(set(keys)) != len(keys):
+        duplicated = sorted({k for k in keys if keys.count(k) > 1})
+        raise _StrictJSONError(f"duplicate key {duplicated[0]!r} in one object")
+    return dict(pairs)
+
+
+def _no_constant(name: str) -> Any:
+    raise _StrictJSONError(f"{name} is not a JSON number")
+
+
+def _check_depth(text: str, where: str) -> None:
+    """LeaderboardError when brackets outside strings nest deeper than :data:`MAX_ENTRY_DEPTH`."""
+    depth = 0
+    in_string = escaped = False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > MAX_ENTRY_DEPTH:
+                raise LeaderboardError(f"cannot read entry {where}: JSON nested deeper than {MAX_ENTRY_DEPTH} levels")
+        elif ch in "]}":
+            depth -= 1
+
+
 def read_entry(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Load and check an entry file."""
+    """Load and check an entry file, as strict JSON and within size limits.
+
+    Refused, with a :class:`LeaderboardError` naming the file: a file over
+    :data:`MAX_ENTRY_BYTES` (checked before it is read), nesting deeper than
+    :data:`MAX_ENTRY_DEPTH`, ``NaN`` / ``Infinity``, and duplicate keys in one object (which
+    JSON parsers resolve differently, so that two readers could see two entries).
+    """
     try:
+        size = os.stat(path).st_size
+        if size > MAX_ENTRY_BYTES:
+            raise LeaderboardError(f"cannot read entry {path}: {size:,} bytes, over the limit of {MAX_ENTRY_BYTES:,}")
         with open(path, encoding="utf-8") as f:
-            data = json.load(f)
+            text = f.read(MAX_ENTRY_BYTES + 1)
+        if len(text.encode("utf-8")) > MAX_ENTRY_BYTES:  # a file that grew, or a special file
+            raise LeaderboardError(f"cannot read entry {path}: over the limit of {MAX_ENTRY_BYTES:,} bytes")
+        _check_depth(text, str(path))
+        data = json.loads(text, object_pairs_hook=_unique_keys, parse_constant=_no_constant)
     except FileNotFoundError:
         raise LeaderboardError(f"entry not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, _StrictJSONError) as exc:
         raise LeaderboardError(f"cannot read entry {path}: {exc}") from None
     except RecursionError:
         raise LeaderboardError(f"cannot read entry {path}: JSON nested too deeply") from None

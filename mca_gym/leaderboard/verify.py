@@ -183,6 +183,8 @@ def check_form(entry: Mapping[str, Any], where: str = "entry") -> None:
         f.str(f.get(run, "policy", f"{name}.policy"), f"{name}.policy")
         f.str(f.get(run, "import_path", f"{name}.import_path"), f"{name}.import_path", optional=True)
         f.str(f.get(run, "observation_format", f"{name}.observation_format"), f"{name}.observation_format")
+        if run.get("training") is not None:
+            f.obj(run["training"], f"{name}.training")
         ck = f.get(run, "checkpoint", f"{name}.checkpoint")
         if ck is not None:
             f.obj(ck, f"{name}.checkpoint")
