@@ -52,7 +52,7 @@ class TrainArgs:
     env: str = "MCAWaypoint-v0"
     """Environment id: a registered Gymnasium id (the MCAWaypoint variants) or ``formation_v0`` (PettingZoo, shared-parameter PPO)."""
     algo: str = "ppo"
-    """Algorithm: ppo, sac or td3."""
+    """Algorithm: ppo, sac or td3 (stable-baselines3), or fast-ppo (large-batch PPO on the native batched env, baselines.rl.fast_ppo)."""
     seed: int = 1
     """Seed of the run (torch, numpy, action space, environments); part of the run name."""
     timesteps: int | None = None

@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
         kwargs: dict[str, Any] = {"dest": f.name, "default": default, "help": helps.get(f.name, "")}
         if f.name == "algo":
-            kwargs["choices"] = list(cfg.ALGO_NAMES)
+            kwargs["choices"] = [*cfg.ALGO_NAMES, "fast-ppo"]
         flags = [flag]
         if f.name == "vec_env":
             kwargs["choices"] = ["dummy", "subproc", "native"]
@@ -500,7 +500,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = TrainArgs(**vars(parser.parse_args(argv)))
     try:
-        run_dir = train(args)
+        if args.algo == "fast-ppo":  # large-batch PPO on the native batched env (baselines.rl.fast_ppo)
+            from baselines.rl.fast_ppo import train_fast
+
+            run_dir = train_fast(args)
+        else:
+            run_dir = train(args)
     except cfg.ConfigError as exc:
         parser.error(str(exc))
     except KeyboardInterrupt:
