@@ -133,3 +133,13 @@ def test_predict_of_the_saved_model_is_the_trainers_deterministic_action(tmp_pat
 def test_an_env_without_a_native_batched_env_is_refused():
     with pytest.raises(ConfigError, match="native batched env"):
         fast_ppo.make_train_env("CartPole-v1", _tiny())
+
+
+def test_the_training_benchmark_times_fast_ppo_and_refuses_fewer_than_3_repeats():
+    from benchmarks import bench_training
+
+    rate = bench_training.fast_ppo_rate(ENV, updates=1, threads=1)
+    assert rate["steps_per_s"] > 0
+    assert sum(rate[k] for k in ("env_share", "forward_share", "update_share")) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="repeats"):
+        bench_training.measure_all(ENV, repeats=2, fast_updates=1)
