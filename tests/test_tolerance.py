@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from mca_gym.evaluation.metrics import METRICS
@@ -121,3 +122,39 @@ def test_compare_replays_keeps_the_largest_deviation_per_metric_and_where():
     assert out["path_length_m"].relative == pytest.approx(1e-15, rel=0.2)
     assert out["trajectory.x"].changed == 1 and out["trajectory.x"].absolute == pytest.approx(1e-3)
     assert out["trajectory.points"].changed == 0
+
+
+# ----------------------------------------------------------------------------- portable functions
+
+_ATAN_BITS = """
+import hashlib, sys, numpy as np
+from mca_gym.simulator.geometry import portable_arctan, portable_atan2
+rng = np.random.default_rng(3)
+y, x = rng.normal(0, 5, 5000), rng.normal(0, 5, 5000)
+digest = lambda a: hashlib.sha256(a.tobytes()).hexdigest()
+print(digest(portable_atan2(y, x)), digest(portable_arctan(y)), digest(np.arctan2(y, x)))
+"""
+
+
+def test_the_portable_functions_are_the_c_librarys_elementwise():
+    from mca_gym.simulator.geometry import portable_arctan, portable_atan2
+
+    y, x = np.array([[1.0, -1.0], [0.0, 3.0]]), np.array([[1.0, 0.0], [-2.0, 4.0]])
+    got = portable_atan2(y, x)
+    assert got.shape == (2, 2) and got[0, 0] == math.atan2(1.0, 1.0) and got[1, 0] == math.pi
+    assert portable_atan2(np.zeros(3), 1.0).tolist() == [0.0, 0.0, 0.0]  # broadcast
+    assert portable_arctan(np.array([1.0, -1e308])).tolist() == [math.atan(1.0), math.atan(-1e308)]
+
+
+def test_the_portable_functions_give_the_same_bits_whatever_numpys_simd_level():
+    """The child with numpy's dispatch lowered computes the same bits (numpy's own arctan2 may not)."""
+    import subprocess
+    import sys
+
+    paths = numerics.numerical_paths()
+    lowered = paths.get("numpy-lowered")
+    if lowered is None:
+        pytest.skip("numpy has no lower SIMD level on this CPU")
+    runs = [subprocess.run([sys.executable, "-c", _ATAN_BITS], capture_output=True, text=True, check=True,
+                           env=numerics.path_environment(p)).stdout.split() for p in (paths["default"], lowered)]
+    assert runs[0][:2] == runs[1][:2]

@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from mca_gym.simulator.geometry import portable_atan2
 from mca_gym.tasks.observation import ObservationLayout
 
 #: The fields a classical controller reads.
@@ -52,7 +53,7 @@ def decode_one(fields: Mapping[str, np.ndarray], layout: ObservationLayout) -> E
     rows = np.asarray(fields["obstacles"], dtype=float).reshape(-1, 8)
     mask = np.asarray(fields["obstacle_mask"], dtype=float).ravel() > 0.5
     real = rows[mask[: len(rows)]]
-    ellipses = np.column_stack([real[:, 0], real[:, 1], real[:, 4], real[:, 5], 0.5 * np.arctan2(real[:, 3], real[:, 2])])
+    ellipses = np.column_stack([real[:, 0], real[:, 1], real[:, 4], real[:, 5], 0.5 * portable_atan2(real[:, 3], real[:, 2])])
     ranges = np.asarray(fields["lidar"], dtype=float).ravel()
     n = len(ranges)
     angles = -math.pi + 2.0 * math.pi * np.arange(n) / max(n, 1)

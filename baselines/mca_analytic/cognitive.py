@@ -62,7 +62,7 @@ from baselines.mca_analytic.frenet import FrenetFollower, PathSamples, lookahead
 from baselines.mca_analytic.perception.clustering import scan_points, segment, split_walls
 from baselines.mca_analytic.policy import MCAPolicy
 from baselines.mca_analytic.selection import EGO_POSE, TRACKING_GAINS, MCAConfig, saturate_and_rate_limit
-from mca_gym.simulator.geometry import wrap_angle
+from mca_gym.simulator.geometry import portable_atan2, wrap_angle
 from mca_gym.simulator.vehicle import VehicleParams, command_to_action
 from mca_gym.tasks.observation import ObservationLayout
 from mca_gym.validation import require_non_negative, require_positive
@@ -169,7 +169,7 @@ def obstacles_to_anchor(pose: Pose, rows: np.ndarray) -> np.ndarray:
     out[:, 0] = pose[0] + c * rows[:, 0] - s * rows[:, 1]
     out[:, 1] = pose[1] + s * rows[:, 0] + c * rows[:, 1]
     out[:, 2], out[:, 3] = rows[:, 4], rows[:, 5]
-    out[:, 4] = 0.5 * np.arctan2(rows[:, 3], rows[:, 2]) + pose[2]
+    out[:, 4] = 0.5 * portable_atan2(rows[:, 3], rows[:, 2]) + pose[2]
     out[:, 5] = c * rows[:, 6] - s * rows[:, 7]
     out[:, 6] = s * rows[:, 6] + c * rows[:, 7]
     return out

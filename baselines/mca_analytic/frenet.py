@@ -45,7 +45,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from baselines.mca_analytic.control_law import Gains, distance_weight
-from mca_gym.simulator.geometry import wrap_angle
+from mca_gym.simulator.geometry import portable_arctan, wrap_angle
 
 
 class SampledPath(Protocol):
@@ -179,7 +179,7 @@ def steering_rate_speeds(
     """
     s = np.asarray(path.s, dtype=float)
     planned = np.asarray(path.speed, dtype=float)
-    gamma = np.arctan(wheelbase * np.asarray(path.curvature, dtype=float))
+    gamma = portable_arctan(wheelbase * np.asarray(path.curvature, dtype=float))
     ds = np.diff(s)
     slope = np.zeros_like(s)
     steps = np.abs(np.diff(gamma)) / np.maximum(ds, 1e-9)  # |dgamma/ds| on each segment

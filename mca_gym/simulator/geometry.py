@@ -29,6 +29,26 @@ def wrap_angle_array(angle: np.ndarray) -> np.ndarray:
     return np.where(inside, a, math.pi - np.mod(math.pi - a, TWO_PI))
 
 
+def portable_atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """atan2(y, x) elementwise with the C library's ``atan2`` (rad), the same bits on every CPU.
+
+    numpy's ``arctan2`` (and ``arctan``, ``exp``, ``log``, ``power``) runs other kernels on an
+    AVX-512 CPU than on an AVX2 one, and they round differently in the last bit; a controller
+    that feeds such a bit back into the loop (an iterative solver above all) then drives another
+    trajectory from one machine to the next. The scalar libm function is what numpy's AVX2 and
+    baseline paths call, so this gives their values everywhere. For the few values a controller
+    converts per step; not for large arrays.
+    """
+    y, x = np.broadcast_arrays(np.asarray(y, dtype=float), np.asarray(x, dtype=float))
+    return np.array([math.atan2(a, b) for a, b in zip(y.ravel().tolist(), x.ravel().tolist())], dtype=float).reshape(y.shape)
+
+
+def portable_arctan(x: np.ndarray) -> np.ndarray:
+    """arctan(x) elementwise with the C library's ``atan`` (rad); see :func:`portable_atan2`."""
+    x = np.asarray(x, dtype=float)
+    return np.array([math.atan(v) for v in x.ravel().tolist()], dtype=float).reshape(x.shape)
+
+
 def to_frame(x: float, y: float, ox: float, oy: float, otheta: float) -> tuple[float, float]:
     """Coordinates of the world point (x, y) in the frame at (ox, oy) rotated by otheta."""
     dx, dy = x - ox, y - oy

@@ -40,6 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mca_gym.simulator.geometry import portable_atan2
+
 COVERAGE_SECTORS = 12
 """Sectors (30 degrees each) of :func:`angular_coverage`."""
 
@@ -87,7 +89,7 @@ def weighted_axes(points: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, 
 
 def angular_coverage(points: np.ndarray, center: np.ndarray, sectors: int = COVERAGE_SECTORS) -> float:
     """Share of ``sectors`` equal sectors round ``center`` that hold at least one point, in [0, 1]."""
-    phi = np.arctan2(points[:, 1] - center[1], points[:, 0] - center[0])
+    phi = portable_atan2(points[:, 1] - center[1], points[:, 0] - center[0])
     k = np.floor((phi + math.pi) / (2.0 * math.pi) * sectors).astype(int) % sectors
     return len(np.unique(k)) / sectors
 
