@@ -158,3 +158,11 @@ def test_the_portable_functions_give_the_same_bits_whatever_numpys_simd_level():
     runs = [subprocess.run([sys.executable, "-c", _ATAN_BITS], capture_output=True, text=True, check=True,
                            env=numerics.path_environment(p)).stdout.split() for p in (paths["default"], lowered)]
     assert runs[0][:2] == runs[1][:2]
+
+
+def test_the_markdown_table_shows_changed_over_compared_and_the_largest_change():
+    out: dict = {}
+    numerics.compare_replays(_entry([10.0, 20.0], [0.0]), _entry([10.0, 20.0 * (1 + 1e-15)], [0.0]), "e", out)
+    table = numerics.markdown_table({"default": out, "other": {}}).splitlines()
+    assert table[0] == "| metric | default | other |"
+    assert "| `path_length_m` | 1 / 2, 1.1e-15 | - |" in table and "| `success` | 0 / 2 | - |" in table

@@ -313,7 +313,24 @@ def _compare_main(args: argparse.Namespace) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(
             {p: {m: vars(d) for m, d in devs.items()} for p, devs in summary.items()}, indent=1), encoding="utf-8")
+    if args.markdown:
+        Path(args.markdown).write_text(markdown_table(summary) + "\n", encoding="utf-8")
     return 0
+
+
+def markdown_table(summary: Mapping[str, Mapping[str, Deviation]]) -> str:
+    """One row per metric, one column per path: values changed / compared, largest relative change."""
+    paths = list(summary)
+    metrics = sorted({m for devs in summary.values() for m in devs})
+    lines = ["| metric | " + " | ".join(paths) + " |", "| --- |" + " --- |" * len(paths)]
+    for m in metrics:
+        cells = []
+        for p in paths:
+            d = summary[p].get(m)
+            cells.append("-" if d is None else ("0 / " + f"{d.compared:,}" if not d.changed else
+                                               f"{d.changed:,} / {d.compared:,}, {d.relative:.1e}"))
+        lines.append(f"| `{m}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -336,6 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cp = sub.add_parser("compare", help="the largest deviation per metric of every replayed path")
     cp.add_argument("--out", required=True)
     cp.add_argument("--json", default=None, help="also write the table to this JSON file")
+    cp.add_argument("--markdown", default=None, help="also write a markdown table (changed / compared, largest relative change)")
     args = parser.parse_args(argv)
     if args.command == "paths":
         for p in numerical_paths().values():
