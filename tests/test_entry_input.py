@@ -58,7 +58,7 @@ def test_an_entry_of_1_gb_is_refused_before_it_is_read(tmp_path, capsys):
 
 
 def test_an_entry_nested_1e5_deep_is_refused(tmp_path, capsys):
-    _refused(_write(tmp_path, "[" * 100_000 + "]" * 100_000), capsys, str(tmp_path), f"deeper than {MAX_ENTRY_DEPTH}")
+    _refused(_write(tmp_path, "[" * 100_000 + "]" * 100_000), capsys, str(tmp_path), f"nested too deeply (over {MAX_ENTRY_DEPTH} levels)")
 
 
 def test_brackets_inside_strings_do_not_count_as_nesting(tmp_path, capsys):

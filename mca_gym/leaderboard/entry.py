@@ -253,7 +253,7 @@ def _check_depth(text: str, where: str) -> None:
         elif ch in "[{":
             depth += 1
             if depth > MAX_ENTRY_DEPTH:
-                raise LeaderboardError(f"cannot read entry {where}: JSON nested deeper than {MAX_ENTRY_DEPTH} levels")
+                raise LeaderboardError(f"cannot read entry {where}: JSON nested too deeply (over {MAX_ENTRY_DEPTH} levels)")
         elif ch in "]}":
             depth -= 1
 
