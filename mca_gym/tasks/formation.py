@@ -83,7 +83,7 @@ import pymunk
 from mca_gym.config import RewardWeights, waypoint_reward_terms
 from mca_gym.tasks.virtual_targets import K_R_DEFAULT, FormationSchedule, virtual_target_from_curvature
 from mca_gym.scenarios.formation import FormationScenario
-from mca_gym.simulator.geometry import wrap_angle
+from mca_gym.simulator.geometry import portable_atan2, wrap_angle
 from mca_gym.tasks.observation import AXIS_BOUND, POSITION_BOUND, SPEED_BOUND, ObservationLayout, fill_obstacles
 from mca_gym.tasks.platoon import PathHistory, arc_point
 from mca_gym.simulator.sensors import Lidar, nearest_obstacles
@@ -401,8 +401,9 @@ class ReferencePath:
         """Index of the sample at the leader's start."""
         self._s = self.s.tolist()  # plain floats for the per-step look-ups
         self._tangent = list(zip(np.cos(self.theta).tolist(), np.sin(self.theta).tolist()))
-        turn = np.angle(np.exp(1j * np.diff(self.theta)))
-        chord_direction = np.arctan2(np.diff(self.y), np.diff(self.x))
+        unit_turn = np.exp(1j * np.diff(self.theta))
+        turn = portable_atan2(unit_turn.imag, unit_turn.real)  # np.angle, the same bits on every CPU
+        chord_direction = portable_atan2(np.diff(self.y), np.diff(self.x))
         half = 0.5 * turn
         sinc = np.where(np.abs(half) < 1e-4, 1.0 - half * half / 6.0, np.sin(half) / np.where(half == 0.0, 1.0, half))
         self._arcs = list(zip((chord_direction - half).tolist(), turn.tolist(), (steps / sinc).tolist()))
