@@ -108,7 +108,7 @@ def waypoint_geometry(xy: torch.Tensor) -> torch.Tensor:
     rounded, and the two transcendental functions left (atan2, log1p) differ between torch's
     CPU kernels (scalar ``ATEN_CPU_CAPABILITY=default``, AVX2, AVX-512) by an ulp of float64,
     which the cast to float32 hides. In float32 they differed by an ulp of float32, and a
-    closed-loop episode then drifted by up to a relative 1e-2 from one CPU to another
+    closed-loop episode then drifted by up to a relative 3e-2 from one CPU to another
     (:mod:`mca_gym.leaderboard.numerics`).
     """
     xy64 = xy.to(torch.float64)

@@ -211,6 +211,12 @@ def compare_replays(stored: Mapping[str, Any], replayed: Mapping[str, Any], name
                     _update(out.setdefault(f"trajectory.{axis}", Deviation()), u, v, where)
 
 
+def _run_in_child(path: NumericalPath, command: str, arguments: list[str]) -> int:
+    """Run ``command`` of this module in a child under ``path``: numpy and torch read its variables only when imported."""
+    cmd = [sys.executable, "-m", "mca_gym.leaderboard.numerics", command, "--child", "--path", path.name, *arguments]
+    return subprocess.run(cmd, env=path_environment(path), check=False).returncode
+
+
 def _replay_main(args: argparse.Namespace) -> int:
     from mca_gym.leaderboard.paths import repo_root
 
@@ -219,10 +225,8 @@ def _replay_main(args: argparse.Namespace) -> int:
     entries = [Path(e) for e in args.entries] or sorted((root / "leaderboards").glob("*/*.json"))
     folder = Path(args.out) / path.name
     folder.mkdir(parents=True, exist_ok=True)
-    if not args.child:  # re-run in a child that imports numpy and torch under the path's variables
-        cmd = [sys.executable, "-m", "mca_gym.leaderboard.numerics", "replay", "--child", "--path", path.name,
-               "--out", args.out, "--workers", str(args.workers), *map(str, entries)]
-        return subprocess.run(cmd, env=path_environment(path), check=False).returncode
+    if not args.child:
+        return _run_in_child(path, "replay", ["--out", args.out, "--workers", str(args.workers), *map(str, entries)])
     print(f"[{path.name}] kernels {kernels_in_use()}", flush=True)
     failed = 0
     for entry in entries:
@@ -271,11 +275,9 @@ def _verify_main(args: argparse.Namespace) -> int:
 
     path = numerical_paths()[args.path]
     entries = [Path(e) for e in args.entries] or sorted((repo_root() / "leaderboards").glob("*/*.json"))
-    if not args.child:  # numpy and torch read the path's variables only when first imported
-        cmd = [sys.executable, "-m", "mca_gym.leaderboard.numerics", "verify", "--child", "--path", path.name,
-               *(["--episodes", str(args.episodes)] if args.episodes else []),
-               *(["--json", args.json] if args.json else []), *map(str, entries)]
-        return subprocess.run(cmd, env=path_environment(path), check=False).returncode
+    if not args.child:
+        return _run_in_child(path, "verify", [*(["--episodes", str(args.episodes)] if args.episodes else []),
+                                              *(["--json", args.json] if args.json else []), *map(str, entries)])
     result = verify_entries(entries, args.episodes)
     counts = Counter(r["status"] for r in result["entries"].values())
     for name, r in result["entries"].items():
